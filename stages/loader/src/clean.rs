@@ -610,3 +610,296 @@ fn genus(t: &Topology) -> Option<u32> {
     let twice = 2 - t.euler_characteristic - t.boundary_loops as i64;
     (twice >= 0 && twice % 2 == 0).then(|| u32::try_from(twice / 2).ok()).flatten()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::procedural;
+    use std::path::PathBuf;
+
+    fn raw(positions: Vec<[f64; 3]>, triangles: Vec<[u32; 3]>) -> RawMesh {
+        let n = triangles.len();
+        RawMesh {
+            source: PathBuf::from("synthetic.off"),
+            positions,
+            triangle_to_input: (0..n as u32).collect(),
+            input_faces: n,
+            triangles,
+            ..RawMesh::default()
+        }
+    }
+
+    #[test]
+    fn duplicate_degenerate_unreferenced_and_two_components() {
+        let positions = vec![
+            [10.0, 0.0, 0.0], // 0..=2: a lone triangle, first in the file
+            [11.0, 0.0, 0.0],
+            [10.0, 1.0, 0.0],
+            [99.0, 99.0, 99.0], // 3: referenced by nothing
+            [0.0, 0.0, 0.0],    // 4..=7: a square of two triangles
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.5, 0.0, 0.0], // 8: on edge 4-5, only in a zero-area triangle
+        ];
+        let mut m = raw(
+            positions,
+            vec![
+                [0, 1, 2], // face 0: the small component
+                [4, 5, 6], // face 1: the square, as a quad ...
+                [4, 6, 7], // ... fan-triangulated
+                [5, 6, 4], // duplicate of [4, 5, 6]
+                [5, 5, 6], // repeated index
+                [4, 8, 5], // zero area
+                [7, 6, 4], // duplicate of [4, 6, 7], reversed
+            ],
+        );
+        m.triangle_to_input = vec![0, 1, 1, 2, 3, 4, 5];
+        m.input_faces = 6;
+        let mesh = clean(m).unwrap();
+        let r = &mesh.report;
+        assert_eq!(mesh.vertex_to_input, vec![4, 5, 6, 7]);
+        assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(mesh.triangle_to_input, vec![1, 1]);
+        assert_eq!(mesh.positions[2], [1.0, 1.0, 0.0]);
+        assert_eq!((r.vertices, r.triangles), (4, 2));
+        assert_eq!(r.input_vertices, 9);
+        assert_eq!(r.input_faces, 6);
+        assert_eq!(r.input_triangles, 7);
+        assert_eq!(r.repeated_index_faces_dropped, 1);
+        assert_eq!(r.zero_area_faces_dropped, 1);
+        assert_eq!(r.degenerate_faces_dropped, 2);
+        assert_eq!(r.duplicate_faces_dropped, 2);
+        assert_eq!(r.unreferenced_vertices_dropped, 2); // 3 (isolated) and 8 (orphaned)
+        assert_eq!(r.input.isolated_vertices, 1);
+        assert_eq!(r.input.referenced_vertices, 8);
+        assert_eq!(r.input.duplicate_triangles, 2);
+        assert_eq!(r.input.components, 2);
+        assert_eq!(r.components, 2);
+        assert_eq!(
+            r.component_sizes,
+            vec![
+                ComponentSize { vertices: 4, triangles: 2 },
+                ComponentSize { vertices: 3, triangles: 1 }
+            ]
+        );
+        assert_eq!(
+            r.dropped_components,
+            DroppedComponents { components: 1, vertices: 3, triangles: 1 }
+        );
+        // cleaned: 7 vertices, 8 edges, 3 triangles; kept: a disk
+        assert_eq!(r.euler_characteristic.cleaned, 2);
+        assert_eq!(r.euler_characteristic.kept, 1);
+        assert_eq!(r.boundary_edges, 7);
+        assert_eq!(r.boundary_loops, 2);
+        assert_eq!(r.kept.boundary_edges, 4);
+        assert_eq!(r.kept.boundary_loops, 1);
+        assert_eq!(r.kept.edges, 5);
+        assert_eq!(r.genus, Some(0));
+        assert!(r.kept.consistently_oriented);
+        let text = r.to_string();
+        assert!(text.contains("dropped:  2 degenerate triangles (1 repeated index, 1 zero area), 2 duplicate triangles, 2 unreferenced vertices"), "{text}");
+        assert!(text.contains("dropped 1 components (3 vertices, 1 triangles)"), "{text}");
+        let json = serde_json::to_string(r).unwrap();
+        let back: CleaningReport = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.component_sizes, r.component_sizes);
+        assert_eq!(back.kept, r.kept);
+    }
+
+    #[test]
+    fn closed_surfaces_have_euler_two() {
+        let tetra = raw(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]],
+        );
+        let octa = raw(
+            vec![
+                [1.0, 0.0, 0.0],
+                [-1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, -1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+            ],
+            vec![
+                [0, 2, 4],
+                [2, 1, 4],
+                [1, 3, 4],
+                [3, 0, 4],
+                [2, 0, 5],
+                [1, 2, 5],
+                [3, 1, 5],
+                [0, 3, 5],
+            ],
+        );
+        let (p, t) = procedural::icosphere(2);
+        for (name, m, edges) in [("tetra", tetra, 6), ("octa", octa, 12), ("ico", raw(p, t), 480)] {
+            let r = clean(m).unwrap().report;
+            assert_eq!(r.kept.euler_characteristic, 2, "{name}");
+            assert_eq!(r.kept.edges, edges, "{name}");
+            assert_eq!((r.boundary_edges, r.boundary_loops), (0, 0), "{name}");
+            assert_eq!((r.non_manifold_edges, r.non_manifold_vertices), (0, 0), "{name}");
+            assert!(r.kept.consistently_oriented, "{name}");
+            assert_eq!(r.genus, Some(0), "{name}");
+            assert_eq!(r.components, 1, "{name}");
+        }
+    }
+
+    #[test]
+    fn square_grid_has_one_boundary_loop() {
+        let (p, t) = procedural::grid(4, 3, 2.0, 1.0);
+        let r = clean(raw(p, t)).unwrap().report;
+        assert_eq!(r.boundary_edges, 14);
+        assert_eq!(r.boundary_loops, 1);
+        assert_eq!(r.kept.euler_characteristic, 1);
+        assert_eq!(r.genus, Some(0));
+        assert_eq!(r.non_manifold_vertices, 0);
+    }
+
+    fn torus(n: u32, m: u32) -> RawMesh {
+        let mut positions = Vec::new();
+        for i in 0..n {
+            for j in 0..m {
+                let (u, v) = (
+                    std::f64::consts::TAU * f64::from(i) / f64::from(n),
+                    std::f64::consts::TAU * f64::from(j) / f64::from(m),
+                );
+                let rho = 2.0 + 0.5 * v.cos();
+                positions.push([rho * u.cos(), rho * u.sin(), 0.5 * v.sin()]);
+            }
+        }
+        let id = |i: u32, j: u32| (i % n) * m + (j % m);
+        let mut triangles = Vec::new();
+        for i in 0..n {
+            for j in 0..m {
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                triangles.push([a, b, c]);
+                triangles.push([a, c, d]);
+            }
+        }
+        raw(positions, triangles)
+    }
+
+    #[test]
+    fn torus_has_genus_one() {
+        let r = clean(torus(8, 6)).unwrap().report;
+        assert_eq!(r.kept.euler_characteristic, 0);
+        assert_eq!(r.kept.edges, 144);
+        assert_eq!(r.boundary_loops, 0);
+        assert_eq!(r.kept.orientable, Some(true));
+        assert_eq!(r.genus, Some(1));
+    }
+
+    #[test]
+    fn bow_tie_has_one_non_manifold_vertex() {
+        let m = raw(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [-1.0, -1.0, 0.0]],
+            vec![[0, 1, 2], [0, 3, 4]],
+        );
+        let r = clean(m).unwrap().report;
+        assert_eq!(r.non_manifold_vertices, 1);
+        assert_eq!(r.non_manifold_edges, 0);
+        assert_eq!(r.components, 1);
+        assert_eq!(r.boundary_edges, 6);
+        assert_eq!(r.boundary_loops, 2);
+        assert_eq!(r.genus, None);
+    }
+
+    #[test]
+    fn three_triangles_on_one_edge() {
+        let m = raw(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -1.0, 0.0], [0.5, 0.0, 1.0]],
+            vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        );
+        let r = clean(m).unwrap().report;
+        assert_eq!(r.non_manifold_edges, 1);
+        assert_eq!(r.non_manifold_vertices, 0);
+        assert_eq!(r.boundary_edges, 6);
+        assert_eq!(r.kept.orientable, None);
+        assert_eq!(r.genus, None);
+    }
+
+    #[test]
+    fn mobius_strip_is_not_orientable() {
+        let n = 5u32;
+        let mut positions = vec![[0.0; 3]; 2 * n as usize];
+        for i in 0..n {
+            let t = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+            let c = [2.0 * t.cos(), 2.0 * t.sin(), 0.0];
+            let w = [0.5 * (t / 2.0).cos() * t.cos(), 0.5 * (t / 2.0).cos() * t.sin(), 0.5 * (t / 2.0).sin()];
+            positions[i as usize] = [c[0] + w[0], c[1] + w[1], c[2] + w[2]];
+            positions[(n + i) as usize] = [c[0] - w[0], c[1] - w[1], c[2] - w[2]];
+        }
+        let mut triangles = Vec::new();
+        for i in 0..n {
+            let (top, bottom) = (i, n + i);
+            let (next_top, next_bottom) = if i + 1 < n { (i + 1, n + i + 1) } else { (n, 0) };
+            triangles.push([top, bottom, next_bottom]);
+            triangles.push([top, next_bottom, next_top]);
+        }
+        let r = clean(raw(positions, triangles)).unwrap().report;
+        assert_eq!(r.kept.euler_characteristic, 0);
+        assert_eq!(r.boundary_loops, 1);
+        assert_eq!(r.boundary_edges, 10);
+        assert_eq!(r.kept.orientable, Some(false));
+        assert!(!r.kept.consistently_oriented);
+        assert_eq!(r.genus, None);
+    }
+
+    #[test]
+    fn inconsistent_but_orientable() {
+        let m = raw(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -1.0, 0.0]],
+            vec![[0, 1, 2], [0, 1, 3]],
+        );
+        let mesh = clean(m).unwrap();
+        assert!(!mesh.report.kept.consistently_oriented);
+        assert_eq!(mesh.report.kept.orientable, Some(true));
+        assert_eq!(mesh.report.genus, Some(0));
+        // orientation is kept as in the input
+        assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 1, 3]]);
+    }
+
+    #[test]
+    fn ties_keep_the_component_first_in_the_file() {
+        let m = raw(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [5.0, 0.0, 0.0], [6.0, 0.0, 0.0], [5.0, 1.0, 0.0]],
+            vec![[3, 4, 5], [0, 1, 2]],
+        );
+        let mesh = clean(m).unwrap();
+        assert_eq!(mesh.vertex_to_input, vec![3, 4, 5]);
+        assert_eq!(mesh.triangle_to_input, vec![0]);
+        assert_eq!(mesh.report.dropped_components.components, 1);
+    }
+
+    #[test]
+    fn empty_and_invalid_inputs_are_errors() {
+        let e = clean(raw(vec![[0.0; 3]; 3], vec![])).unwrap_err();
+        assert!(matches!(e, LoadError::EmptyMesh { .. }), "{e}");
+        let e = clean(raw(vec![[0.0; 3]; 3], vec![[0, 1, 2], [0, 0, 1]])).unwrap_err();
+        assert!(e.to_string().contains("1 repeated index, 1 zero area"), "{e}");
+        let e = clean(raw(vec![[0.0; 3]; 3], vec![[0, 1, 3]])).unwrap_err();
+        assert!(
+            matches!(e, LoadError::IndexOutOfRange { index: 3, at: Location::Triangle { triangle: 0, face: 0 }, .. }),
+            "{e}"
+        );
+        let e = clean(raw(vec![[0.0, f64::NAN, 0.0]; 3], vec![[0, 1, 2]])).unwrap_err();
+        assert!(matches!(e, LoadError::NonFiniteCoordinate { vertex: 0, .. }), "{e}");
+        let mut m = raw(vec![[0.0; 3]; 3], vec![[0, 1, 2]]);
+        m.triangle_to_input.clear();
+        assert!(matches!(clean(m).unwrap_err(), LoadError::Malformed { .. }));
+    }
+
+    #[test]
+    fn zero_area_threshold_is_relative() {
+        let flat = |eps: f64| {
+            raw(
+                vec![[0.0, 0.0, 0.0], [1.0e6, 0.0, 0.0], [2.0e6, eps, 0.0], [0.0, 1.0e6, 0.0]],
+                vec![[0, 1, 2], [0, 1, 3]],
+            )
+        };
+        assert_eq!(clean(flat(0.0)).unwrap().report.zero_area_faces_dropped, 1);
+        assert_eq!(clean(flat(1.0e-9)).unwrap().report.zero_area_faces_dropped, 1);
+        assert_eq!(clean(flat(1.0)).unwrap().report.zero_area_faces_dropped, 0);
+    }
+}

@@ -963,7 +963,7 @@ mod tests {
                  property float y\nproperty float z\nend_header\n"
             )
             .into_bytes();
-            bytes.resize(100, b'0');
+            bytes.extend_from_slice(&[b'0'; 100]);
             let e = parse(&bytes).unwrap_err();
             assert!(
                 matches!(&e, LoadError::CountExceedsFile { count: 1_000_000_000_000, at: Location::Line(3), .. }),
