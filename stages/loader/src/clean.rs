@@ -51,8 +51,9 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
     }
     let referenced_vertices = referenced.iter().filter(|&&r| r).count();
     let input_components = {
+        // Roots are the lowest vertex of their set: count the referenced roots.
         let labels = component_labels(nv, tris);
-        count_distinct(labels.iter().zip(&referenced).filter(|(_, r)| **r).map(|(l, _)| *l))
+        (0..nv).filter(|&v| referenced[v] && labels[v] == v as u32).count()
     };
     let input = InputStatistics {
         referenced_vertices,
@@ -123,8 +124,10 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
     } else {
         EdgeTable::build(ncv, &cleaned_tris)
     };
-    let cleaned_topology = topology(ncv, &cleaned_tris, &cleaned_edges, false);
     let labels = component_labels(ncv, &cleaned_tris);
+    let single = (0..ncv).filter(|&v| labels[v] == v as u32).count() == 1;
+    // With one component the cleaned input is the kept mesh: measure it once, fully.
+    let cleaned_topology = topology(ncv, &cleaned_tris, &cleaned_edges, single);
 
     // 5. Components, largest first.
     let mut comp_of_root = vec![u32::MAX; ncv];
@@ -162,7 +165,7 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
 
     // 6. The kept component.
     let (positions, triangles, vertex_to_input, triangle_to_input, kept) = if comps.len() == 1 {
-        let kept = topology(ncv, &cleaned_tris, &cleaned_edges, true);
+        let kept = cleaned_topology.clone();
         let positions = old_of_new.iter().map(|&o| raw.positions[o as usize]).collect();
         let to_input = kept_raw.iter().map(|&t| raw.triangle_to_input[t as usize]).collect();
         (positions, cleaned_tris, old_of_new, to_input, kept)
@@ -511,11 +514,6 @@ fn component_labels(nv: usize, tris: &[[u32; 3]]) -> Vec<u32> {
     (0..nv as u32).map(|v| uf.find(v)).collect()
 }
 
-fn count_distinct(labels: impl Iterator<Item = u32>) -> usize {
-    let mut seen = std::collections::HashSet::new();
-    labels.filter(|l| seen.insert(*l)).count()
-}
-
 /// Topology of a triangle list without repeated indices, all of whose `nv` vertices are
 /// referenced. Orientability is computed when `orientability` is set.
 fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool) -> Topology {
@@ -569,11 +567,11 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
     let non_manifold_vertices = fans.iter().filter(|&&f| f > 1).count();
 
     let boundary_vertices = on_boundary.iter().filter(|&&b| b).count();
-    let boundary_components = count_distinct(
-        (0..nv as u32)
-            .filter(|&v| on_boundary[v as usize])
-            .map(|v| boundary.find(v)),
-    );
+    // Roots are the lowest vertex of their set, and sets of boundary vertices hold only
+    // boundary vertices.
+    let boundary_components = (0..nv as u32)
+        .filter(|&v| on_boundary[v as usize] && boundary.find(v) == v)
+        .count();
     let boundary_loops = boundary_edges + boundary_components - boundary_vertices;
 
     let orientable = (orientability && non_manifold_edges == 0).then(|| {
