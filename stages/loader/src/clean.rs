@@ -50,11 +50,11 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
         }
     }
     let referenced_vertices = referenced.iter().filter(|&&r| r).count();
-    let input_components = {
-        // Roots are the lowest vertex of their set: count the referenced roots.
-        let labels = component_labels(nv, tris);
-        (0..nv).filter(|&v| referenced[v] && labels[v] == v as u32).count()
-    };
+    // Roots are the lowest vertex of their set: count the referenced roots.
+    let input_labels = component_labels(nv, tris);
+    let input_components = (0..nv)
+        .filter(|&v| referenced[v] && input_labels[v] == v as u32)
+        .count();
     let input = InputStatistics {
         referenced_vertices,
         isolated_vertices: nv - referenced_vertices,
@@ -119,12 +119,11 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
     let ncv = old_of_new.len();
 
     // 4. The cleaned input, all components.
-    let cleaned_edges = if cleaned_tris.len() == tris.len() && ncv == nv {
-        input_edges // nothing changed: same numbering
+    let (cleaned_edges, labels) = if cleaned_tris.len() == tris.len() && ncv == nv {
+        (input_edges, input_labels) // nothing changed: same triangles, same numbering
     } else {
-        EdgeTable::build(ncv, &cleaned_tris)
+        (EdgeTable::build(ncv, &cleaned_tris), component_labels(ncv, &cleaned_tris))
     };
-    let labels = component_labels(ncv, &cleaned_tris);
     let single = (0..ncv).filter(|&v| labels[v] == v as u32).count() == 1;
     // With one component the cleaned input is the kept mesh: measure it once, fully.
     let cleaned_topology = topology(ncv, &cleaned_tris, &cleaned_edges, single);
@@ -257,8 +256,8 @@ fn validate(raw: &RawMesh) -> Result<(), LoadError> {
             message: format!("{nv} vertices exceed 32-bit indices"),
         });
     }
-    // Half-edge ids are 3 t + k in u32.
-    if raw.triangles.len() > (u32::MAX / 3) as usize {
+    // Half-edge ids 3 t + k take 31 bits of a u32 (the last one is the direction).
+    if raw.triangles.len() > (HALF_EDGE_MASK / 3) as usize {
         return Err(LoadError::Malformed {
             path: path(),
             at: Location::File,
@@ -367,11 +366,16 @@ fn duplicate_flags(nv: usize, tris: &[[u32; 3]]) -> Vec<bool> {
     flags
 }
 
+/// Low 31 bits of a [`EdgeTable`] half-edge entry: the half-edge id.
+const HALF_EDGE_MASK: u32 = (1 << 31) - 1;
+
 /// The undirected edges of a triangle list and their incident half-edges. Half-edge
 /// `3 t + k` runs from corner k to corner (k + 1) % 3 of triangle t; self-edges (a
-/// repeated index) are left out.
+/// repeated index) are left out. Entries carry the half-edge id in their low 31 bits and,
+/// in the top bit, whether it runs from `hi` to `lo` (so that orientation and corner
+/// questions need no lookup in the triangle array).
 struct EdgeTable {
-    /// Edge e's half-edges are `half_edges[starts[e]..starts[e + 1]]`.
+    /// Edge e's half-edge entries are `half_edges[starts[e]..starts[e + 1]]`.
     starts: Vec<u32>,
     half_edges: Vec<u32>,
     /// Edge endpoints, `lo < hi`.
@@ -384,7 +388,10 @@ impl EdgeTable {
         let half = tris.iter().enumerate().flat_map(|(t, tri)| {
             (0..3).filter_map(move |k| {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                (a != b).then(|| (a.min(b), (u64::from(a.max(b)) << 32) | (3 * t + k) as u64))
+                let backward = u64::from(a > b) << 31;
+                (a != b).then(|| {
+                    (a.min(b), (u64::from(a.max(b)) << 32) | backward | (3 * t + k) as u64)
+                })
             })
         });
         let (offsets, mut entries) = bucket(nv, half);
@@ -523,8 +530,9 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
     let mut corners = UnionFind::new(3 * tris.len());
     let mut boundary = UnionFind::new(nv);
     let mut on_boundary = vec![false; nv];
-    let vertex_of = |h: u32| tris[(h / 3) as usize][(h % 3) as usize];
+    let vertex_of = |c: u32| tris[(c / 3) as usize][(c % 3) as usize];
     let next_corner = |h: u32| h - h % 3 + (h % 3 + 1) % 3;
+    let forward = |entry: u32| entry >> 31 == 0;
     for e in 0..edges.len() {
         let incident = edges.incident(e);
         let lo = edges.lo[e];
@@ -537,7 +545,6 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
                 on_boundary[hi as usize] = true;
             }
             2 => {
-                let forward = |h: u32| vertex_of(h) == lo;
                 if forward(incident[0]) == forward(incident[1]) {
                     consistently_oriented = false;
                 }
@@ -547,9 +554,10 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
         // Join the corners at each endpoint across this edge: the fans of a vertex are the
         // groups of its corners connected this way.
         let (mut first_lo, mut first_hi) = (u32::MAX, u32::MAX);
-        for &h in incident {
+        for &entry in incident {
+            let h = entry & HALF_EDGE_MASK;
             let (from, to) = (h, next_corner(h));
-            let (c_lo, c_hi) = if vertex_of(h) == lo { (from, to) } else { (to, from) };
+            let (c_lo, c_hi) = if forward(entry) { (from, to) } else { (to, from) };
             if first_lo == u32::MAX {
                 (first_lo, first_hi) = (c_lo, c_hi);
             } else {
@@ -577,10 +585,9 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
     let orientable = (orientability && non_manifold_edges == 0).then(|| {
         let mut parity = ParityUnionFind::new(tris.len());
         (0..edges.len()).all(|e| match edges.incident(e) {
-            [h1, h2] => {
-                let lo = edges.lo[e];
-                let same_direction = (vertex_of(*h1) == lo) == (vertex_of(*h2) == lo);
-                parity.relate(h1 / 3, h2 / 3, same_direction)
+            &[h1, h2] => {
+                let same_direction = forward(h1) == forward(h2);
+                parity.relate((h1 & HALF_EDGE_MASK) / 3, (h2 & HALF_EDGE_MASK) / 3, same_direction)
             }
             _ => true,
         })

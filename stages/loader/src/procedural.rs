@@ -92,6 +92,51 @@ pub fn grid(nx: usize, ny: usize, width: f64, height: f64) -> Surface {
     (positions, triangles)
 }
 
+/// The demo figure: an icosphere (`subdivisions` as in [`icosphere`]) inflated by smooth bumps
+/// into a head, a tail, two arms and two legs, mirror-symmetric under x → −x. Returns the
+/// surface and, for every vertex, the index of its mirror image (the ground-truth reflection).
+pub fn demo_figure(subdivisions: u32) -> (Surface, Vec<u32>) {
+    let (sphere, triangles) = icosphere(subdivisions);
+    // Bump directions and heights; every off-plane bump has its mirror twin.
+    let bumps: [([f64; 3], f64, f64); 6] = [
+        ([0.0, 1.0, 0.15], 0.9, 0.35),   // head
+        ([0.0, -0.6, -1.0], 0.6, 0.30),  // tail
+        ([0.9, 0.35, 0.2], 1.3, 0.30),   // right arm
+        ([-0.9, 0.35, 0.2], 1.3, 0.30),  // left arm
+        ([0.45, -1.0, 0.25], 1.1, 0.32), // right leg
+        ([-0.45, -1.0, 0.25], 1.1, 0.32), // left leg
+    ];
+    let radius = |u: [f64; 3]| {
+        1.0 + bumps
+            .iter()
+            .map(|&(c, height, width)| {
+                let c = normalized(c);
+                let d2 = (u[0] - c[0]).powi(2) + (u[1] - c[1]).powi(2) + (u[2] - c[2]).powi(2);
+                height * (-d2 / (width * width)).exp()
+            })
+            .sum::<f64>()
+    };
+    let positions: Vec<[f64; 3]> = sphere
+        .iter()
+        .map(|&u| {
+            let r = radius(u);
+            // A mild squash front to back, so the figure is not round.
+            [r * u[0], r * u[1], 0.7 * r * u[2]]
+        })
+        .collect();
+    let mut by_position: std::collections::HashMap<[i64; 3], u32> = std::collections::HashMap::new();
+    let key = |p: [f64; 3]| p.map(|c| (c * 1e9).round() as i64);
+    for (i, &u) in sphere.iter().enumerate() {
+        by_position.insert(key(u), i as u32);
+    }
+    let mirror = sphere
+        .iter()
+        .enumerate()
+        .map(|(i, &u)| by_position.get(&key([-u[0], u[1], u[2]])).copied().unwrap_or(i as u32))
+        .collect();
+    ((positions, triangles), mirror)
+}
+
 fn normalized(p: [f64; 3]) -> [f64; 3] {
     let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
     [p[0] / n, p[1] / n, p[2] / n]
@@ -109,6 +154,17 @@ mod tests {
             assert_eq!(t.len(), 20 * 4usize.pow(s));
             assert!(p.iter().all(|q| (normalized(*q)[0] - q[0]).abs() < 1e-15));
         }
+    }
+
+    #[test]
+    fn demo_figure_mirror_is_an_involution_that_maps_x_to_minus_x() {
+        let ((p, _), mirror) = demo_figure(3);
+        for (i, &m) in mirror.iter().enumerate() {
+            let (a, b) = (p[i], p[m as usize]);
+            assert_eq!(mirror[m as usize] as usize, i);
+            assert!((a[0] + b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12 && (a[2] - b[2]).abs() < 1e-12);
+        }
+        assert!(mirror.iter().enumerate().filter(|&(i, &m)| i != m as usize).count() > p.len() * 9 / 10);
     }
 
     #[test]
