@@ -49,10 +49,16 @@ pub enum Lookup {
 pub enum CacheError {
     /// File-system failure, with the path.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// Arrow could not encode the basis.
     #[error("{path}: {source}")]
-    Arrow { path: PathBuf, source: arrow_schema::ArrowError },
+    Arrow {
+        path: PathBuf,
+        source: arrow_schema::ArrowError,
+    },
 }
 
 /// A folder of cached eigenbases.
@@ -138,10 +144,15 @@ impl EigenbasisCache {
         basis: &Eigenbasis,
     ) -> Result<PathBuf, CacheError> {
         let path = self.path(key);
-        let io = |source| CacheError::Io { path: path.clone(), source };
+        let io = |source| CacheError::Io {
+            path: path.clone(),
+            source,
+        };
         std::fs::create_dir_all(&self.dir).map_err(io)?;
-        let batch = encode(key, mesh, mass, params, basis)
-            .map_err(|source| CacheError::Arrow { path: path.clone(), source })?;
+        let batch = encode(key, mesh, mass, params, basis).map_err(|source| CacheError::Arrow {
+            path: path.clone(),
+            source,
+        })?;
         write_atomically(&path, |file| {
             let mut writer = FileWriter::try_new(BufWriter::new(file), &batch.schema())
                 .map_err(std::io::Error::other)?;
@@ -161,7 +172,10 @@ pub fn write_atomically(
     fill: impl FnOnce(&File) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("output");
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("output");
     let temporary = path.with_file_name(format!(
         ".{name}.{}-{}.tmp",
         std::process::id(),
@@ -202,7 +216,9 @@ fn encode(
 ) -> Result<RecordBatch, arrow_schema::ArrowError> {
     let n = basis.vectors.nrows();
     let k = basis.vectors.ncols();
-    let vectors: Vec<Vec<f64>> = (0..k).map(|j| basis.vectors.col(j).iter().copied().collect()).collect();
+    let vectors: Vec<Vec<f64>> = (0..k)
+        .map(|j| basis.vectors.col(j).iter().copied().collect())
+        .collect();
     let mut all: Vec<&[f64]> = vec![mass];
     all.extend(vectors.iter().map(|v| v.as_slice()));
     all.push(&basis.values);
@@ -212,10 +228,22 @@ fn encode(
         ("diffsym.key".to_string(), key.to_string()),
         ("diffsym.parameters".to_string(), parameters_json(params)),
         ("diffsym.vertices".to_string(), n.to_string()),
-        ("diffsym.eigenvalues".to_string(), serde_json::to_string(&basis.values).unwrap_or_default()),
-        ("diffsym.residuals".to_string(), serde_json::to_string(&basis.residuals).unwrap_or_default()),
-        ("diffsym.orthonormality_error".to_string(), format!("{:e}", basis.orthonormality_error)),
-        ("diffsym.checksum".to_string(), checksum(&all, &mesh.vertex_to_input)),
+        (
+            "diffsym.eigenvalues".to_string(),
+            serde_json::to_string(&basis.values).unwrap_or_default(),
+        ),
+        (
+            "diffsym.residuals".to_string(),
+            serde_json::to_string(&basis.residuals).unwrap_or_default(),
+        ),
+        (
+            "diffsym.orthonormality_error".to_string(),
+            format!("{:e}", basis.orthonormality_error),
+        ),
+        (
+            "diffsym.checksum".to_string(),
+            checksum(&all, &mesh.vertex_to_input),
+        ),
     ]);
     let mut fields = vec![
         Field::new("vertex", DataType::UInt32, false),
@@ -227,29 +255,48 @@ fn encode(
         Arc::new(UInt32Array::from(mesh.vertex_to_input.clone())),
         Arc::new(Float64Array::from(mass.to_vec())),
     ];
-    columns.extend(vectors.into_iter().map(|v| Arc::new(Float64Array::from(v)) as ArrayRef));
+    columns.extend(
+        vectors
+            .into_iter()
+            .map(|v| Arc::new(Float64Array::from(v)) as ArrayRef),
+    );
     RecordBatch::try_new(schema, columns)
 }
 
 fn read_basis(path: &Path, key: &str, mesh: &Mesh) -> Result<Eigenbasis, String> {
     let file = File::open(path).map_err(|e| e.to_string())?;
-    let reader = FileReader::try_new(BufReader::new(file), None).map_err(|e| format!("not an Arrow IPC file: {e}"))?;
+    let reader = FileReader::try_new(BufReader::new(file), None)
+        .map_err(|e| format!("not an Arrow IPC file: {e}"))?;
     let schema = reader.schema();
     let meta = schema.metadata();
-    let get = |name: &str| meta.get(name).ok_or_else(|| format!("metadata {name} missing"));
+    let get = |name: &str| {
+        meta.get(name)
+            .ok_or_else(|| format!("metadata {name} missing"))
+    };
     if get("diffsym.format")? != CACHE_FORMAT {
-        return Err(format!("format {} is not {CACHE_FORMAT}", get("diffsym.format")?));
+        return Err(format!(
+            "format {} is not {CACHE_FORMAT}",
+            get("diffsym.format")?
+        ));
     }
     if get("diffsym.key")? != key {
         return Err("key in the file does not match its name".into());
     }
-    let values: Vec<f64> = serde_json::from_str(get("diffsym.eigenvalues")?).map_err(|e| e.to_string())?;
-    let residuals: Vec<f64> = serde_json::from_str(get("diffsym.residuals")?).map_err(|e| e.to_string())?;
-    let orthonormality_error: f64 =
-        get("diffsym.orthonormality_error")?.parse().map_err(|e: std::num::ParseFloatError| e.to_string())?;
-    let batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>().map_err(|e| format!("truncated or corrupt: {e}"))?;
+    let values: Vec<f64> =
+        serde_json::from_str(get("diffsym.eigenvalues")?).map_err(|e| e.to_string())?;
+    let residuals: Vec<f64> =
+        serde_json::from_str(get("diffsym.residuals")?).map_err(|e| e.to_string())?;
+    let orthonormality_error: f64 = get("diffsym.orthonormality_error")?
+        .parse()
+        .map_err(|e: std::num::ParseFloatError| e.to_string())?;
+    let batches: Vec<RecordBatch> = reader
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("truncated or corrupt: {e}"))?;
     let [batch] = batches.as_slice() else {
-        return Err(format!("expected one record batch, found {}", batches.len()));
+        return Err(format!(
+            "expected one record batch, found {}",
+            batches.len()
+        ));
     };
     let n = mesh.positions.len();
     let k = values.len();
@@ -269,7 +316,11 @@ fn read_basis(path: &Path, key: &str, mesh: &Mesh) -> Result<Eigenbasis, String>
         return Err("vertex column does not match the mesh".into());
     }
     let float_column = |j: usize| -> Result<&[f64], String> {
-        let column = batch.column(j).as_any().downcast_ref::<Float64Array>().ok_or("column is not Float64")?;
+        let column = batch
+            .column(j)
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .ok_or("column is not Float64")?;
         if column.null_count() > 0 {
             return Err("null values".into());
         }
@@ -282,5 +333,11 @@ fn read_basis(path: &Path, key: &str, mesh: &Mesh) -> Result<Eigenbasis, String>
         return Err("checksum mismatch: the file's values were altered".into());
     }
     let vectors = Mat::from_fn(n, k, |i, j| all[j + 1][i]);
-    Ok(Eigenbasis { values, vectors, residuals, orthonormality_error, stats: SolveStats::default() })
+    Ok(Eigenbasis {
+        values,
+        vectors,
+        residuals,
+        orthonormality_error,
+        stats: SolveStats::default(),
+    })
 }

@@ -1,1 +1,332 @@
-fn main() {}
+//! The `diffsym` command line.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use diffsym::cache::{EigenbasisCache, write_atomically};
+use diffsym::spectrum::{Spectrum, compute_spectrum};
+use diffsym_eigensolver::EigenParams;
+use diffsym_loader::{Mesh, RawMesh, load_mesh, procedural};
+use faer::Par;
+use tracing_subscriber::EnvFilter;
+
+/// Intrinsic symmetries of non-rigid shapes under the diffusion metric.
+#[derive(Parser)]
+#[command(name = "diffsym", version, about)]
+struct Cli {
+    /// Log format on stderr (filter with RUST_LOG, e.g. RUST_LOG=diffsym=debug).
+    #[arg(long, value_enum, default_value_t = LogFormat::Human, global = true)]
+    log_format: LogFormat,
+    /// Threads for the numerics (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LogFormat {
+    Human,
+    Json,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Load meshes and print what cleaning found (topology, components, dropped elements).
+    Inspect {
+        /// Mesh files (.ply, .obj, .off).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Print the reports as JSON (one array).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compute the k smallest Laplace-Beltrami eigenpairs of a mesh and print them with residuals.
+    Eigen {
+        /// Mesh file.
+        file: PathBuf,
+        #[command(flatten)]
+        eigen: EigenOptions,
+        /// Also write L and A as Matrix Market files (`<stem>.L.mtx`, `<stem>.A.mtx`) here.
+        #[arg(long, value_name = "DIR")]
+        export_operators: Option<PathBuf>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run every stage on the built-in demo figure (a shape with a known reflection).
+    Demo {
+        /// Where to write the demo mesh and its summary.
+        #[arg(long, default_value = "diffsym-demo")]
+        out: PathBuf,
+        #[command(flatten)]
+        eigen: EigenOptions,
+    },
+}
+
+#[derive(clap::Args)]
+struct EigenOptions {
+    /// Number of eigenpairs, counting the constant one.
+    #[arg(short = 'k', long = "eigenpairs", default_value_t = 100)]
+    k: usize,
+    /// Shift σ of the factorised matrix L − σA (negative).
+    #[arg(long, default_value_t = EigenParams::default().shift, allow_hyphen_values = true)]
+    shift: f64,
+    /// Eigenbasis cache folder (default: $DIFFSYM_CACHE, else the user cache dir).
+    #[arg(long, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Do not read or write the eigenbasis cache.
+    #[arg(long)]
+    no_cache: bool,
+}
+
+impl EigenOptions {
+    fn params(&self) -> EigenParams {
+        EigenParams {
+            count: self.k,
+            shift: self.shift,
+            ..Default::default()
+        }
+    }
+
+    fn cache(&self) -> Option<EigenbasisCache> {
+        if self.no_cache {
+            return None;
+        }
+        self.cache
+            .clone()
+            .or_else(default_cache_dir)
+            .map(EigenbasisCache::new)
+    }
+}
+
+/// `$DIFFSYM_CACHE`, else `$XDG_CACHE_HOME/diffsym`, else `$HOME/.cache/diffsym`.
+fn default_cache_dir() -> Option<PathBuf> {
+    if let Some(dir) = std::env::var_os("DIFFSYM_CACHE") {
+        return Some(dir.into());
+    }
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("diffsym"))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let subscriber = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match cli.log_format {
+        LogFormat::Human => subscriber.init(),
+        LogFormat::Json => subscriber.json().init(),
+    }
+    let threads = cli
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let par = if threads > 1 {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    };
+    let result = match cli.command {
+        Command::Inspect { files, json } => inspect(&files, json),
+        Command::Eigen {
+            file,
+            eigen,
+            export_operators,
+            json,
+        } => eigen_command(&file, &eigen, export_operators.as_deref(), json, par),
+        Command::Demo { out, eigen } => demo(&out, &eigen, par),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn inspect(files: &[PathBuf], json: bool) -> Result<ExitCode> {
+    let mut reports = Vec::new();
+    let mut failed = 0;
+    for file in files {
+        match load_mesh(file) {
+            Ok(mesh) => {
+                if json {
+                    reports.push(serde_json::to_value(&mesh.report)?);
+                } else {
+                    println!("{}", mesh.report);
+                }
+            }
+            Err(e) => {
+                failed += 1;
+                if json {
+                    reports.push(serde_json::json!({ "source": file, "error": e.to_string() }));
+                } else {
+                    eprintln!("error: {e}");
+                }
+            }
+        }
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&reports)?);
+    }
+    Ok(if failed > 0 {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn eigen_command(
+    file: &Path,
+    options: &EigenOptions,
+    export_operators: Option<&Path>,
+    json: bool,
+    par: Par,
+) -> Result<ExitCode> {
+    let mesh = load_mesh(file)?;
+    let spectrum = compute_spectrum(&mesh, &options.params(), options.cache().as_ref(), par)
+        .with_context(|| format!("{}", file.display()))?;
+    if let Some(dir) = export_operators {
+        let stem = file
+            .file_stem()
+            .map_or("mesh".into(), |s| s.to_string_lossy().into_owned());
+        export(&spectrum, dir, &stem)?;
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&spectrum_json(&mesh, &spectrum))?
+        );
+    } else {
+        print_spectrum(&mesh, &spectrum);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn export(spectrum: &Spectrum, dir: &Path, stem: &str) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let ops = &spectrum.operators;
+    let stiffness = dir.join(format!("{stem}.L.mtx"));
+    write_atomically(&stiffness, |f| {
+        ops.write_stiffness_matrix_market(&mut std::io::BufWriter::new(f))
+    })
+    .with_context(|| format!("writing {}", stiffness.display()))?;
+    let mass = dir.join(format!("{stem}.A.mtx"));
+    write_atomically(&mass, |f| {
+        ops.write_mass_matrix_market(&mut std::io::BufWriter::new(f))
+    })
+    .with_context(|| format!("writing {}", mass.display()))?;
+    Ok(())
+}
+
+fn spectrum_json(mesh: &Mesh, spectrum: &Spectrum) -> serde_json::Value {
+    let basis = &spectrum.basis;
+    serde_json::json!({
+        "mesh": mesh.report.source,
+        "vertices": mesh.positions.len(),
+        "triangles": mesh.triangles.len(),
+        "eigenvalues": basis.values,
+        "residuals": basis.residuals,
+        "orthonormality_error": basis.orthonormality_error,
+        "cache": spectrum.cache,
+        "laplacian_seconds": spectrum.laplacian_seconds,
+        "eigen_seconds": spectrum.eigen_seconds,
+        "solver": basis.stats,
+        "negative_weight_edges": spectrum.operators.negative_weight_edges,
+    })
+}
+
+fn print_spectrum(mesh: &Mesh, spectrum: &Spectrum) {
+    let basis = &spectrum.basis;
+    println!(
+        "{}: {} vertices, {} triangles (cleaned), {} eigenpairs",
+        mesh.report.source.display(),
+        mesh.positions.len(),
+        mesh.triangles.len(),
+        basis.values.len()
+    );
+    println!("{:>5}  {:>22}  {:>10}", "i", "eigenvalue", "residual");
+    for (i, (value, residual)) in basis.values.iter().zip(&basis.residuals).enumerate() {
+        println!("{i:>5}  {value:>22.15e}  {residual:>10.2e}");
+    }
+    let worst = basis.residuals.iter().cloned().fold(0.0, f64::max);
+    println!(
+        "worst residual {worst:.2e}, orthonormality error {:.2e}, cache {:?}",
+        basis.orthonormality_error, spectrum.cache
+    );
+    let s = &basis.stats;
+    println!(
+        "laplacian {:.3} s, eigensolve {:.3} s (factor {:.3} s, {} solves, {} restarts)",
+        spectrum.laplacian_seconds, spectrum.eigen_seconds, s.factor_seconds, s.solves, s.restarts
+    );
+}
+
+fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
+    let ((positions, triangles), mirror) = procedural::demo_figure(5);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let source = out.join("demo-figure.off");
+    write_atomically(&source, |f| write_off(f, &positions, &triangles))
+        .with_context(|| format!("writing {}", source.display()))?;
+    let raw = RawMesh {
+        source: source.clone(),
+        input_faces: triangles.len(),
+        triangle_to_input: (0..triangles.len() as u32).collect(),
+        positions,
+        triangles,
+        ..Default::default()
+    };
+    let mesh = diffsym_loader::clean(raw)?;
+    println!("{}", mesh.report);
+    let spectrum = compute_spectrum(&mesh, &options.params(), options.cache().as_ref(), par)?;
+    print_spectrum(&mesh, &spectrum);
+    // The known reflection must map every eigenfunction to ± itself (simple eigenvalues).
+    let phi = &spectrum.basis.vectors;
+    let worst_parity = (1..phi.ncols().min(20))
+        .map(|j| {
+            let even: f64 = (0..phi.nrows())
+                .map(|i| (phi[(i, j)] - phi[(mirror[i] as usize, j)]).abs())
+                .fold(0.0, f64::max);
+            let odd: f64 = (0..phi.nrows())
+                .map(|i| (phi[(i, j)] + phi[(mirror[i] as usize, j)]).abs())
+                .fold(0.0, f64::max);
+            even.min(odd) / phi.col(j).norm_max()
+        })
+        .fold(0.0, f64::max);
+    println!(
+        "known reflection: eigenfunctions 1-19 are even or odd under it to {worst_parity:.1e} (relative)"
+    );
+    let summary = out.join("summary.json");
+    let mut json = spectrum_json(&mesh, &spectrum);
+    json["report"] = serde_json::to_value(&mesh.report)?;
+    json["reflection_parity_error"] = worst_parity.into();
+    write_atomically(&summary, |f| {
+        serde_json::to_writer_pretty(std::io::BufWriter::new(f), &json)
+            .map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("writing {}", summary.display()))?;
+    println!("wrote {} and {}", source.display(), summary.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn write_off(
+    file: &std::fs::File,
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "OFF\n{} {} 0", positions.len(), triangles.len())?;
+    for p in positions {
+        writeln!(w, "{:e} {:e} {:e}", p[0], p[1], p[2])?;
+    }
+    for t in triangles {
+        writeln!(w, "3 {} {} {}", t[0], t[1], t[2])?;
+    }
+    w.flush()
+}

@@ -66,13 +66,25 @@ pub fn compute_spectrum(
     let Some(cache) = cache else {
         let basis = diffsym_eigensolver::solve(&operators, params, par)?;
         let eigen_seconds = start.elapsed().as_secs_f64();
-        return Ok(Spectrum { operators, basis, cache: CacheOutcome::Disabled, laplacian_seconds, eigen_seconds });
+        return Ok(Spectrum {
+            operators,
+            basis,
+            cache: CacheOutcome::Disabled,
+            laplacian_seconds,
+            eigen_seconds,
+        });
     };
     let key = cache_key(mesh, params);
     let outcome = match cache.load(&key, mesh) {
         Lookup::Hit(basis) => {
             let eigen_seconds = start.elapsed().as_secs_f64();
-            return Ok(Spectrum { operators, basis: *basis, cache: CacheOutcome::Hit, laplacian_seconds, eigen_seconds });
+            return Ok(Spectrum {
+                operators,
+                basis: *basis,
+                cache: CacheOutcome::Hit,
+                laplacian_seconds,
+                eigen_seconds,
+            });
         }
         Lookup::Miss => CacheOutcome::Miss,
         Lookup::Corrupt(reason) => CacheOutcome::Recomputed { reason },
@@ -80,5 +92,11 @@ pub fn compute_spectrum(
     let basis = diffsym_eigensolver::solve(&operators, params, par)?;
     cache.store(&key, mesh, &operators.mass, params, &basis)?;
     let eigen_seconds = start.elapsed().as_secs_f64();
-    Ok(Spectrum { operators, basis, cache: outcome, laplacian_seconds, eigen_seconds })
+    Ok(Spectrum {
+        operators,
+        basis,
+        cache: outcome,
+        laplacian_seconds,
+        eigen_seconds,
+    })
 }

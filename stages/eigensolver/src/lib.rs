@@ -19,11 +19,11 @@ use diffsym_laplacian::{Operators, SparseMatrix};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::linalg::matmul::matmul;
+use faer::reborrow::{IntoConst, Reborrow, ReborrowMut};
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
 use faer::sparse::linalg::matmul::sparse_dense_matmul;
-use faer::reborrow::{IntoConst, Reborrow, ReborrowMut};
 use faer::{Accum, Conj, Mat, MatMut, MatRef, Par, Side};
 
 /// Parameters of the eigensolve; `Default` gives the project's standard settings.
@@ -79,7 +79,7 @@ pub struct Eigenbasis {
 }
 
 /// Counters and timings of one eigensolve.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SolveStats {
     /// Krylov-Schur restarts (0 for the dense path).
     pub restarts: usize,
@@ -119,7 +119,11 @@ pub enum EigenError {
     Factorization { shift: f64, reason: String },
     /// The iteration hit its restart cap.
     #[error("eigensolver did not converge: {converged} of {count} pairs after {restarts} restarts")]
-    NotConverged { converged: usize, count: usize, restarts: usize },
+    NotConverged {
+        converged: usize,
+        count: usize,
+        restarts: usize,
+    },
     /// The converged pairs fail the accuracy checks on the original problem.
     #[error(
         "eigenpairs fail the accuracy check: worst residual {worst_residual:.3e} (limit {max_residual:.1e}), \
@@ -145,7 +149,10 @@ pub fn solve(
     let start = Instant::now();
     let n = operators.len();
     if params.count == 0 || params.count > n {
-        return Err(EigenError::BadCount { count: params.count, vertices: n });
+        return Err(EigenError::BadCount {
+            count: params.count,
+            vertices: n,
+        });
     }
     if !(params.shift < 0.0 && params.shift.is_finite()) {
         return Err(EigenError::BadParams(format!(
@@ -154,17 +161,29 @@ pub fn solve(
         )));
     }
     if params.block_size == 0 || !(params.tolerance > 0.0) {
-        return Err(EigenError::BadParams("block size and tolerance must be positive".into()));
+        return Err(EigenError::BadParams(
+            "block size and tolerance must be positive".into(),
+        ));
     }
     let sqrt_mass: Vec<f64> = operators.mass.iter().map(|m| m.sqrt()).collect();
     let dense = n <= DENSE_LIMIT.max(2 * params.count + 2 * params.block_size) && n <= 4000;
     let (pairs, mut stats) = if dense {
         let y = dense_standard_form(operators, &sqrt_mass, params.count);
-        (Pairs::from_standard_form(operators, &sqrt_mass, y, par), SolveStats { dense: true, ..Default::default() })
+        (
+            Pairs::from_standard_form(operators, &sqrt_mass, y, par),
+            SolveStats {
+                dense: true,
+                ..Default::default()
+            },
+        )
     } else {
         krylov_schur(operators, &sqrt_mass, params, par)?
     };
-    let Pairs { values, mut vectors, residuals } = pairs;
+    let Pairs {
+        values,
+        mut vectors,
+        residuals,
+    } = pairs;
     fix_signs(vectors.as_mut());
     let timer = Instant::now();
     let orthonormality_error = orthonormality_error(&sqrt_mass, vectors.as_ref(), par);
@@ -181,7 +200,9 @@ pub fn solve(
         seconds = stats.seconds,
         "eigensolve finished"
     );
-    if !(worst_residual <= params.max_residual && orthonormality_error <= params.max_orthonormality_error) {
+    if !(worst_residual <= params.max_residual
+        && orthonormality_error <= params.max_orthonormality_error)
+    {
         return Err(EigenError::Inaccurate {
             worst_residual,
             max_residual: params.max_residual,
@@ -189,7 +210,13 @@ pub fn solve(
             max_orthonormality_error: params.max_orthonormality_error,
         });
     }
-    Ok(Eigenbasis { values, vectors, residuals, orthonormality_error, stats })
+    Ok(Eigenbasis {
+        values,
+        vectors,
+        residuals,
+        orthonormality_error,
+        stats,
+    })
 }
 
 /// Eigenvectors of A^{-1/2} L A^{-1/2} for small meshes, as y = A^{1/2} φ (n × count).
@@ -197,7 +224,9 @@ fn dense_standard_form(operators: &Operators, sqrt_mass: &[f64], count: usize) -
     let n = operators.len();
     let l = operators.stiffness.to_dense();
     let m = Mat::from_fn(n, n, |i, j| l[(i, j)] / (sqrt_mass[i] * sqrt_mass[j]));
-    let eig = m.self_adjoint_eigen(Side::Lower).expect("dense symmetric eigensolver converges");
+    let eig = m
+        .self_adjoint_eigen(Side::Lower)
+        .expect("dense symmetric eigensolver converges");
     let u = eig.U();
     Mat::from_fn(n, count, |i, j| u[(i, j)])
 }
@@ -208,7 +237,6 @@ struct ShiftInvert<'a> {
     factor: Vec<f64>,
     sqrt_mass: &'a [f64],
     scratch: MemBuffer,
-    par: Par,
 }
 
 impl<'a> ShiftInvert<'a> {
@@ -229,9 +257,10 @@ impl<'a> ShiftInvert<'a> {
         )
         .map_err(|e| fail(format!("{e:?}")))?;
         let mut factor = vec![0.0; symbolic.len_val()];
-        let mut buffer =
-            MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
-                .map_err(|e| fail(format!("{e:?}")))?;
+        let mut buffer = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|e| fail(format!("{e:?}")))?;
         symbolic
             .factorize_numeric_llt::<f64>(
                 &mut factor,
@@ -243,9 +272,15 @@ impl<'a> ShiftInvert<'a> {
                 Default::default(),
             )
             .map_err(|e| fail(format!("{e:?}")))?;
-        let scratch = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(block_size, par))
-            .map_err(|e| fail(format!("{e:?}")))?;
-        Ok(Self { symbolic, factor, sqrt_mass, scratch, par })
+        let scratch =
+            MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(block_size, Par::Seq))
+                .map_err(|e| fail(format!("{e:?}")))?;
+        Ok(Self {
+            symbolic,
+            factor,
+            sqrt_mass,
+            scratch,
+        })
     }
 
     /// block ← C · block.
@@ -256,12 +291,15 @@ impl<'a> ShiftInvert<'a> {
                 block[(i, j)] *= self.sqrt_mass[i];
             }
         }
-        faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
-            Conj::No,
-            block.rb_mut(),
-            self.par,
-            MemStack::new(&mut self.scratch),
-        );
+        // Sequential on purpose: faer's parallel supernodal solve spends far more in task
+        // hand-offs than it saves on these narrow blocks (measured 12× slower on 10k vertices).
+        faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.factor)
+            .solve_in_place_with_conj(
+                Conj::No,
+                block.rb_mut(),
+                Par::Seq,
+                MemStack::new(&mut self.scratch),
+            );
         for j in 0..block.ncols() {
             for i in 0..n {
                 block[(i, j)] *= self.sqrt_mass[i];
@@ -269,8 +307,6 @@ impl<'a> ShiftInvert<'a> {
         }
     }
 }
-
-
 
 /// L − σA with the same sparsity pattern as L (every diagonal entry of L is stored).
 fn shifted_matrix(stiffness: &SparseMatrix, mass: &[f64], shift: f64) -> SparseMatrix {
@@ -334,13 +370,23 @@ fn krylov_schur(
             stats.block_steps += 1;
             stats.solves += b;
             let timer = Instant::now();
-            let h = project_out(basis.as_ref().subcols(0, size), work.as_mut(), local_start, par);
+            let h = project_out(
+                basis.as_ref().subcols(0, size),
+                work.as_mut(),
+                local_start,
+                par,
+            );
             local_start = size - b;
             for (r, c) in (0..size).flat_map(|r| (0..b).map(move |c| (r, c))) {
                 projected[(r, size - b + c)] = h[(r, c)];
                 projected[(size - b + c, r)] = h[(r, c)];
             }
-            let r = orthonormalize_block(basis.as_ref().subcols(0, size), work.as_mut(), &mut rng, par);
+            let r = orthonormalize_block(
+                basis.as_ref().subcols(0, size),
+                work.as_mut(),
+                &mut rng,
+                par,
+            );
             next.copy_from(&work);
             stats.orthogonalization_seconds += timer.elapsed().as_secs_f64();
             coupling = Mat::zeros(b, size);
@@ -348,18 +394,38 @@ fn krylov_schur(
         }
         // Rayleigh-Ritz on the projected matrix.
         let timer = Instant::now();
-        let h = Mat::from_fn(size, size, |i, j| 0.5 * (projected[(i, j)] + projected[(j, i)]));
-        let eig = h.self_adjoint_eigen(Side::Lower).expect("dense symmetric eigensolver converges");
-        let theta: Vec<f64> = (0..size).map(|i| eig.S().column_vector()[size - 1 - i]).collect();
+        let h = Mat::from_fn(size, size, |i, j| {
+            0.5 * (projected[(i, j)] + projected[(j, i)])
+        });
+        let eig = h
+            .self_adjoint_eigen(Side::Lower)
+            .expect("dense symmetric eigensolver converges");
+        let theta: Vec<f64> = (0..size)
+            .map(|i| eig.S().column_vector()[size - 1 - i])
+            .collect();
         let ritz = Mat::from_fn(size, size, |i, j| eig.U()[(i, size - 1 - j)]);
         let mut ritz_residual = Mat::<f64>::zeros(b, size);
-        matmul(ritz_residual.as_mut(), Accum::Replace, coupling.as_ref(), ritz.as_ref(), 1.0, Par::Seq);
+        matmul(
+            ritz_residual.as_mut(),
+            Accum::Replace,
+            coupling.as_ref(),
+            ritz.as_ref(),
+            1.0,
+            Par::Seq,
+        );
         let converged = (0..k)
             .take_while(|&j| ritz_residual.col(j).norm_l2() <= tolerance * theta[j].abs())
             .count();
         if converged == k {
             let mut y = Mat::<f64>::zeros(n, k);
-            matmul(y.as_mut(), Accum::Replace, basis.as_ref().subcols(0, size), ritz.as_ref().subcols(0, k), 1.0, par);
+            matmul(
+                y.as_mut(),
+                Accum::Replace,
+                basis.as_ref().subcols(0, size),
+                ritz.as_ref().subcols(0, k),
+                1.0,
+                par,
+            );
             // The Ritz residual bounds C's residual, not the original problem's: measure that,
             // and tighten the tolerance (up to 1000×) if it is not yet small enough.
             let check = Instant::now();
@@ -373,12 +439,23 @@ fn krylov_schur(
             tracing::debug!(worst, tolerance, "tightening Ritz tolerance");
         }
         if stats.restarts >= params.max_restarts {
-            return Err(EigenError::NotConverged { converged, count: k, restarts: stats.restarts });
+            return Err(EigenError::NotConverged {
+                converged,
+                count: k,
+                restarts: stats.restarts,
+            });
         }
         // Thick restart: keep the `keep` leading Ritz vectors.
         stats.restarts += 1;
         let mut kept = Mat::<f64>::zeros(n, keep);
-        matmul(kept.as_mut(), Accum::Replace, basis.as_ref().subcols(0, size), ritz.as_ref().subcols(0, keep), 1.0, par);
+        matmul(
+            kept.as_mut(),
+            Accum::Replace,
+            basis.as_ref().subcols(0, size),
+            ritz.as_ref().subcols(0, keep),
+            1.0,
+            par,
+        );
         basis.as_mut().subcols_mut(0, keep).copy_from(&kept);
         projected.fill(0.0);
         for (j, &t) in theta.iter().enumerate().take(keep) {
@@ -397,14 +474,40 @@ fn krylov_schur(
 /// the ones the Krylov recurrence couples the block to; the second over the whole basis
 /// restores orthogonality to machine precision ("twice is enough", at half the cost of two
 /// full passes on a long basis).
-fn project_out(basis: MatRef<'_, f64>, mut block: MatMut<'_, f64>, local_start: usize, par: Par) -> Mat<f64> {
+fn project_out(
+    basis: MatRef<'_, f64>,
+    mut block: MatMut<'_, f64>,
+    local_start: usize,
+    par: Par,
+) -> Mat<f64> {
     let size = basis.ncols();
     let local = basis.subcols(local_start, size - local_start);
     let mut local_coefficients = Mat::<f64>::zeros(local.ncols(), block.ncols());
-    matmul(local_coefficients.as_mut(), Accum::Replace, local.transpose(), block.rb(), 1.0, par);
-    matmul(block.rb_mut(), Accum::Add, local, local_coefficients.as_ref(), -1.0, par);
+    matmul(
+        local_coefficients.as_mut(),
+        Accum::Replace,
+        local.transpose(),
+        block.rb(),
+        1.0,
+        par,
+    );
+    matmul(
+        block.rb_mut(),
+        Accum::Add,
+        local,
+        local_coefficients.as_ref(),
+        -1.0,
+        par,
+    );
     let mut total = Mat::<f64>::zeros(size, block.ncols());
-    matmul(total.as_mut(), Accum::Replace, basis.transpose(), block.rb(), 1.0, par);
+    matmul(
+        total.as_mut(),
+        Accum::Replace,
+        basis.transpose(),
+        block.rb(),
+        1.0,
+        par,
+    );
     matmul(block.rb_mut(), Accum::Add, basis, total.as_ref(), -1.0, par);
     let mut tail = total.as_mut().subrows_mut(local_start, size - local_start);
     tail += &local_coefficients;
@@ -480,7 +583,12 @@ struct Pairs {
 impl Pairs {
     /// From standard-form vectors y = A^{1/2} φ: φ, λ by the Rayleigh quotient φᵀLφ / φᵀAφ,
     /// and ‖Lφ − λAφ‖₂ / (‖L‖₁ + |λ|‖A‖₁), sharing one product Lφ.
-    fn from_standard_form(operators: &Operators, sqrt_mass: &[f64], mut y: Mat<f64>, par: Par) -> Self {
+    fn from_standard_form(
+        operators: &Operators,
+        sqrt_mass: &[f64],
+        mut y: Mat<f64>,
+        par: Par,
+    ) -> Self {
         let (n, k) = (y.nrows(), y.ncols());
         for j in 0..k {
             for (x, s) in y.col_mut(j).iter_mut().zip(sqrt_mass) {
@@ -489,7 +597,14 @@ impl Pairs {
         }
         let phi = y;
         let mut lphi = Mat::<f64>::zeros(n, k);
-        sparse_dense_matmul(lphi.as_mut(), Accum::Replace, operators.stiffness.as_ref(), phi.as_ref(), 1.0, par);
+        sparse_dense_matmul(
+            lphi.as_mut(),
+            Accum::Replace,
+            operators.stiffness.as_ref(),
+            phi.as_ref(),
+            1.0,
+            par,
+        );
         let stiffness_norm = one_norm(&operators.stiffness);
         let mass_norm = operators.mass.iter().cloned().fold(0.0, f64::max);
         let mut values = Vec::with_capacity(k);
@@ -502,7 +617,9 @@ impl Pairs {
                 den += p[i] * p[i] * operators.mass[i];
             }
             let lambda = num / den;
-            let r: f64 = (0..n).map(|i| (lp[i] - lambda * operators.mass[i] * p[i]).powi(2)).sum();
+            let r: f64 = (0..n)
+                .map(|i| (lp[i] - lambda * operators.mass[i] * p[i]).powi(2))
+                .sum();
             values.push(lambda);
             residuals.push(r.sqrt() / (stiffness_norm + lambda.abs() * mass_norm));
         }
@@ -521,10 +638,19 @@ impl Pairs {
 
 /// ‖ΦᵀAΦ − I‖_max.
 fn orthonormality_error(sqrt_mass: &[f64], vectors: MatRef<'_, f64>, par: Par) -> f64 {
-    let weighted = Mat::from_fn(vectors.nrows(), vectors.ncols(), |i, j| vectors[(i, j)] * sqrt_mass[i]);
+    let weighted = Mat::from_fn(vectors.nrows(), vectors.ncols(), |i, j| {
+        vectors[(i, j)] * sqrt_mass[i]
+    });
     let k = vectors.ncols();
     let mut gram = Mat::<f64>::zeros(k, k);
-    matmul(gram.as_mut(), Accum::Replace, weighted.transpose(), weighted.as_ref(), 1.0, par);
+    matmul(
+        gram.as_mut(),
+        Accum::Replace,
+        weighted.transpose(),
+        weighted.as_ref(),
+        1.0,
+        par,
+    );
     let mut worst: f64 = 0.0;
     for i in 0..k {
         for j in 0..k {
@@ -538,7 +664,9 @@ fn orthonormality_error(sqrt_mass: &[f64], vectors: MatRef<'_, f64>, par: Par) -
 /// Largest column sum of absolute values.
 fn one_norm(matrix: &SparseMatrix) -> f64 {
     let m = matrix.as_ref();
-    (0..m.ncols()).map(|j| m.val_of_col(j).iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max)
+    (0..m.ncols())
+        .map(|j| m.val_of_col(j).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
 }
 
 fn ascending_order(values: &[f64]) -> Vec<usize> {

@@ -9,15 +9,25 @@ use faer::Par;
 
 fn solve_surface(surface: (Vec<[f64; 3]>, Vec<[u32; 3]>), count: usize) -> Eigenbasis {
     let operators = assemble(&surface.0, &surface.1).unwrap();
-    let params = EigenParams { count, ..Default::default() };
+    let params = EigenParams {
+        count,
+        ..Default::default()
+    };
     solve(&operators, &params, Par::rayon(2)).unwrap()
 }
 
 fn assert_accurate(basis: &Eigenbasis) {
     let worst = basis.residuals.iter().cloned().fold(0.0, f64::max);
     assert!(worst <= 1e-8, "worst residual {worst:e}");
-    assert!(basis.orthonormality_error <= 1e-10, "orthonormality {:e}", basis.orthonormality_error);
-    assert!(basis.values.windows(2).all(|w| w[0] <= w[1]), "eigenvalues ascend");
+    assert!(
+        basis.orthonormality_error <= 1e-10,
+        "orthonormality {:e}",
+        basis.orthonormality_error
+    );
+    assert!(
+        basis.values.windows(2).all(|w| w[0] <= w[1]),
+        "eigenvalues ascend"
+    );
     assert!(basis.values[0].abs() < 1e-8, "λ0 = {}", basis.values[0]);
 }
 
@@ -32,7 +42,10 @@ fn unit_area_sphere_has_4pi_l_l_plus_1_with_multiplicities_3_5_7() {
         let exact = 4.0 * PI * (degree * (degree + 1)) as f64;
         for _ in 0..2 * degree + 1 {
             let lambda = basis.values[index];
-            assert!((lambda / exact - 1.0).abs() < 0.01, "λ{index} = {lambda}, exact {exact}");
+            assert!(
+                (lambda / exact - 1.0).abs() < 0.01,
+                "λ{index} = {lambda}, exact {exact}"
+            );
             index += 1;
         }
     }
@@ -44,11 +57,15 @@ fn unit_area_sphere_has_4pi_l_l_plus_1_with_multiplicities_3_5_7() {
 fn neumann_unit_square_has_pi_squared_m2_plus_n2() {
     let basis = solve_surface(grid(100, 100, 1.0, 1.0), 12);
     assert_accurate(&basis);
-    let mut exact: Vec<f64> =
-        (0..5).flat_map(|m| (0..5).map(move |n| PI * PI * (m * m + n * n) as f64)).collect();
+    let mut exact: Vec<f64> = (0..5)
+        .flat_map(|m| (0..5).map(move |n| PI * PI * (m * m + n * n) as f64))
+        .collect();
     exact.sort_by(f64::total_cmp);
     for (i, (&lambda, &e)) in basis.values.iter().zip(&exact).enumerate().skip(1) {
-        assert!((lambda / e - 1.0).abs() < 0.01, "λ{i} = {lambda}, exact {e}");
+        assert!(
+            (lambda / e - 1.0).abs() < 0.01,
+            "λ{i} = {lambda}, exact {e}"
+        );
     }
 }
 
@@ -73,20 +90,38 @@ fn krylov_finds_every_repeated_eigenvalue_that_a_dense_solve_finds() {
     // sphere multiplicities up to 19: a missed copy of a repeated eigenvalue shifts the list.
     let (p, t) = icosphere(3);
     let operators = assemble(&p, &t).unwrap();
-    let krylov = solve(&operators, &EigenParams { count: 100, ..Default::default() }, Par::Seq).unwrap();
+    let krylov = solve(
+        &operators,
+        &EigenParams {
+            count: 100,
+            ..Default::default()
+        },
+        Par::Seq,
+    )
+    .unwrap();
     assert!(!krylov.stats.dense);
     assert_accurate(&krylov);
     let n = operators.len();
     let l = operators.stiffness.to_dense();
     let m = &operators.mass;
     let standard = faer::Mat::from_fn(n, n, |i, j| l[(i, j)] / (m[i] * m[j]).sqrt());
-    let dense = standard.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+    let dense = standard
+        .self_adjoint_eigenvalues(faer::Side::Lower)
+        .unwrap();
     for (i, (a, b)) in krylov.values.iter().zip(&dense).enumerate().skip(1) {
         assert!((a / b - 1.0).abs() < 1e-9, "λ{i}: Krylov {a}, dense {b}");
     }
     let (p, t) = icosphere(2); // 162 vertices: the dense path
     let small = assemble(&p, &t).unwrap();
-    let dense = solve(&small, &EigenParams { count: 10, ..Default::default() }, Par::Seq).unwrap();
+    let dense = solve(
+        &small,
+        &EigenParams {
+            count: 10,
+            ..Default::default()
+        },
+        Par::Seq,
+    )
+    .unwrap();
     assert!(dense.stats.dense);
     assert_accurate(&dense);
 }
@@ -95,7 +130,10 @@ fn krylov_finds_every_repeated_eigenvalue_that_a_dense_solve_finds() {
 fn reruns_are_bit_identical() {
     let (p, t) = icosphere(4);
     let operators = assemble(&p, &t).unwrap();
-    let params = EigenParams { count: 20, ..Default::default() };
+    let params = EigenParams {
+        count: 20,
+        ..Default::default()
+    };
     let a = solve(&operators, &params, Par::Seq).unwrap();
     let b = solve(&operators, &params, Par::Seq).unwrap();
     assert_eq!(a.values, b.values);
@@ -106,8 +144,21 @@ fn reruns_are_bit_identical() {
 fn bad_requests_are_errors() {
     let (p, t) = icosphere(1);
     let operators = assemble(&p, &t).unwrap();
-    let too_many = EigenParams { count: 1000, ..Default::default() };
-    assert!(matches!(solve(&operators, &too_many, Par::Seq), Err(EigenError::BadCount { .. })));
-    let bad_shift = EigenParams { count: 5, shift: 1.0, ..Default::default() };
-    assert!(matches!(solve(&operators, &bad_shift, Par::Seq), Err(EigenError::BadParams(_))));
+    let too_many = EigenParams {
+        count: 1000,
+        ..Default::default()
+    };
+    assert!(matches!(
+        solve(&operators, &too_many, Par::Seq),
+        Err(EigenError::BadCount { .. })
+    ));
+    let bad_shift = EigenParams {
+        count: 5,
+        shift: 1.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        solve(&operators, &bad_shift, Par::Seq),
+        Err(EigenError::BadParams(_))
+    ));
 }

@@ -42,7 +42,11 @@ pub enum LaplacianError {
     Empty,
     /// A triangle names a vertex that does not exist.
     #[error("triangle {triangle} names vertex {vertex}, but the mesh has {vertices} vertices")]
-    IndexOutOfRange { triangle: usize, vertex: u32, vertices: usize },
+    IndexOutOfRange {
+        triangle: usize,
+        vertex: u32,
+        vertices: usize,
+    },
     /// The surface has no area to normalise by.
     #[error("total surface area is {0}, cannot normalise to unit area")]
     ZeroArea(f64),
@@ -74,7 +78,11 @@ pub fn assemble(
     for (t, tri) in triangles.iter().enumerate() {
         for &v in tri {
             if v as usize >= n {
-                return Err(LaplacianError::IndexOutOfRange { triangle: t, vertex: v, vertices: n });
+                return Err(LaplacianError::IndexOutOfRange {
+                    triangle: t,
+                    vertex: v,
+                    vertices: n,
+                });
             }
         }
         let corners = tri.map(|v| v as usize);
@@ -143,7 +151,13 @@ pub fn assemble(
         negative_weight_edges,
         "assembled cotangent Laplacian"
     );
-    Ok(Operators { stiffness, mass, input_area: total_area, obtuse_triangles, negative_weight_edges })
+    Ok(Operators {
+        stiffness,
+        mass,
+        input_area: total_area,
+        obtuse_triangles,
+        negative_weight_edges,
+    })
 }
 
 /// Counts stored off-diagonal entries above the diagonal that are positive, i.e. edges with a
@@ -177,9 +191,10 @@ impl Operators {
         let s = self.stiffness.as_ref();
         let lower: Vec<(usize, usize, f64)> = (0..s.ncols())
             .flat_map(|j| {
-                s.row_idx_of_col(j).zip(s.val_of_col(j)).filter(move |&(i, _)| i >= j).map(
-                    move |(i, &v)| (i, j, v),
-                )
+                s.row_idx_of_col(j)
+                    .zip(s.val_of_col(j))
+                    .filter(move |&(i, _)| i >= j)
+                    .map(move |(i, &v)| (i, j, v))
             })
             .collect();
         write_matrix_market(out, self.len(), &lower)
@@ -187,8 +202,12 @@ impl Operators {
 
     /// Writes A as a diagonal Matrix Market `coordinate real symmetric` file.
     pub fn write_mass_matrix_market(&self, out: &mut impl Write) -> std::io::Result<()> {
-        let diagonal: Vec<(usize, usize, f64)> =
-            self.mass.iter().enumerate().map(|(i, &m)| (i, i, m)).collect();
+        let diagonal: Vec<(usize, usize, f64)> = self
+            .mass
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| (i, i, m))
+            .collect();
         write_matrix_market(out, self.len(), &diagonal)
     }
 }
@@ -216,7 +235,11 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn norm2(a: [f64; 3]) -> f64 {
@@ -267,9 +290,16 @@ mod tests {
         let op = assemble(&p, &t).unwrap();
         let eig = dense(&op).self_adjoint_eigenvalues(Side::Lower).unwrap();
         let scale = eig.last().unwrap().abs();
-        assert!(eig[0] > -1e-12 * scale, "smallest eigenvalue {} is negative", eig[0]);
+        assert!(
+            eig[0] > -1e-12 * scale,
+            "smallest eigenvalue {} is negative",
+            eig[0]
+        );
         assert!(eig[0].abs() < 1e-12 * scale);
-        assert!(eig[1] > 1e-6 * scale, "a connected mesh has a single zero eigenvalue");
+        assert!(
+            eig[1] > 1e-6 * scale,
+            "a connected mesh has a single zero eigenvalue"
+        );
     }
 
     #[test]
@@ -292,7 +322,11 @@ mod tests {
         assert!((op.mass[2] - 0.5).abs() < 1e-15);
         // The non-obtuse case on an equilateral triangle gives one third each.
         let h = 3f64.sqrt() / 2.0;
-        let op = assemble(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, h, 0.0]], &[[0, 1, 2]]).unwrap();
+        let op = assemble(
+            &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, h, 0.0]],
+            &[[0, 1, 2]],
+        )
+        .unwrap();
         assert!(op.mass.iter().all(|m| (m - 1.0 / 3.0).abs() < 1e-14));
     }
 
@@ -300,7 +334,12 @@ mod tests {
     fn cotangent_weights_of_a_right_isoceles_pair() {
         // Unit square split along its diagonal: the diagonal's opposite angles are both 90°
         // (weight 0), each side's opposite angle is 45° (weight 1/2).
-        let p = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+        let p = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ];
         let op = assemble(&p, &[[0, 1, 2], [0, 2, 3]]).unwrap();
         let l = dense(&op);
         assert!(l[(0, 2)].abs() < 1e-15);
@@ -322,7 +361,10 @@ mod tests {
         for l_degree in 1..=3usize {
             let exact = 4.0 * std::f64::consts::PI * (l_degree * (l_degree + 1)) as f64;
             for e in &eig[first..first + 2 * l_degree + 1] {
-                assert!((e / exact - 1.0).abs() < 0.03, "l = {l_degree}: {e} vs {exact}");
+                assert!(
+                    (e / exact - 1.0).abs() < 0.03,
+                    "l = {l_degree}: {e} vs {exact}"
+                );
             }
             first += 2 * l_degree + 1;
         }
@@ -340,8 +382,16 @@ mod tests {
             assemble(&[[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], &[[0, 1, 2]]),
             Err(LaplacianError::Degenerate { triangle: 0 })
         ));
-        let unused = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [5.0, 5.0, 5.0]];
-        assert!(matches!(assemble(&unused, &[[0, 1, 2]]), Err(LaplacianError::BadMass { vertex: 3, .. })));
+        let unused = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [5.0, 5.0, 5.0],
+        ];
+        assert!(matches!(
+            assemble(&unused, &[[0, 1, 2]]),
+            Err(LaplacianError::BadMass { vertex: 3, .. })
+        ));
     }
 
     #[test]
@@ -352,8 +402,16 @@ mod tests {
         op.write_stiffness_matrix_market(&mut text).unwrap();
         let text = String::from_utf8(text).unwrap();
         let mut lines = text.lines();
-        assert_eq!(lines.next(), Some("%%MatrixMarket matrix coordinate real symmetric"));
-        let header: Vec<usize> = lines.next().unwrap().split(' ').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(
+            lines.next(),
+            Some("%%MatrixMarket matrix coordinate real symmetric")
+        );
+        let header: Vec<usize> = lines
+            .next()
+            .unwrap()
+            .split(' ')
+            .map(|x| x.parse().unwrap())
+            .collect();
         assert_eq!(header[0], 16);
         let l = dense(&op);
         let mut count = 0;
