@@ -122,7 +122,10 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
     let (cleaned_edges, labels) = if cleaned_tris.len() == tris.len() && ncv == nv {
         (input_edges, input_labels) // nothing changed: same triangles, same numbering
     } else {
-        (EdgeTable::build(ncv, &cleaned_tris), component_labels(ncv, &cleaned_tris))
+        (
+            EdgeTable::build(ncv, &cleaned_tris),
+            component_labels(ncv, &cleaned_tris),
+        )
     };
     let single = (0..ncv).filter(|&v| labels[v] == v as u32).count() == 1;
     // With one component the cleaned input is the kept mesh: measure it once, fully.
@@ -165,8 +168,14 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
     // 6. The kept component.
     let (positions, triangles, vertex_to_input, triangle_to_input, kept) = if comps.len() == 1 {
         let kept = cleaned_topology.clone();
-        let positions = old_of_new.iter().map(|&o| raw.positions[o as usize]).collect();
-        let to_input = kept_raw.iter().map(|&t| raw.triangle_to_input[t as usize]).collect();
+        let positions = old_of_new
+            .iter()
+            .map(|&o| raw.positions[o as usize])
+            .collect();
+        let to_input = kept_raw
+            .iter()
+            .map(|&t| raw.triangle_to_input[t as usize])
+            .collect();
         (positions, cleaned_tris, old_of_new, to_input, kept)
     } else {
         let mut local = vec![u32::MAX; ncv];
@@ -189,7 +198,13 @@ pub fn clean(raw: RawMesh) -> Result<Mesh, LoadError> {
         }
         let edges = EdgeTable::build(positions.len(), &triangles);
         let kept = topology(positions.len(), &triangles, &edges, true);
-        (positions, triangles, vertex_to_input, triangle_to_input, kept)
+        (
+            positions,
+            triangles,
+            vertex_to_input,
+            triangle_to_input,
+            kept,
+        )
     };
 
     let genus = genus(&kept);
@@ -275,7 +290,11 @@ fn validate(raw: &RawMesh) -> Result<(), LoadError> {
             ),
         });
     }
-    if let Some(v) = raw.positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+    if let Some(v) = raw
+        .positions
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite()))
+    {
         return Err(LoadError::NonFiniteCoordinate {
             path: path(),
             at: Location::Vertex(v),
@@ -390,7 +409,10 @@ impl EdgeTable {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
                 let backward = u64::from(a > b) << 31;
                 (a != b).then(|| {
-                    (a.min(b), (u64::from(a.max(b)) << 32) | backward | (3 * t + k) as u64)
+                    (
+                        a.min(b),
+                        (u64::from(a.max(b)) << 32) | backward | (3 * t + k) as u64,
+                    )
                 })
             })
         });
@@ -429,7 +451,10 @@ impl EdgeTable {
     }
 
     fn count_with(&self, keep: impl Fn(usize) -> bool) -> usize {
-        self.starts.windows(2).filter(|w| keep((w[1] - w[0]) as usize)).count()
+        self.starts
+            .windows(2)
+            .filter(|w| keep((w[1] - w[0]) as usize))
+            .count()
     }
 }
 
@@ -557,7 +582,11 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
         for &entry in incident {
             let h = entry & HALF_EDGE_MASK;
             let (from, to) = (h, next_corner(h));
-            let (c_lo, c_hi) = if forward(entry) { (from, to) } else { (to, from) };
+            let (c_lo, c_hi) = if forward(entry) {
+                (from, to)
+            } else {
+                (to, from)
+            };
             if first_lo == u32::MAX {
                 (first_lo, first_hi) = (c_lo, c_hi);
             } else {
@@ -587,7 +616,11 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
         (0..edges.len()).all(|e| match edges.incident(e) {
             &[h1, h2] => {
                 let same_direction = forward(h1) == forward(h2);
-                parity.relate((h1 & HALF_EDGE_MASK) / 3, (h2 & HALF_EDGE_MASK) / 3, same_direction)
+                parity.relate(
+                    (h1 & HALF_EDGE_MASK) / 3,
+                    (h2 & HALF_EDGE_MASK) / 3,
+                    same_direction,
+                )
             }
             _ => true,
         })
@@ -613,7 +646,9 @@ fn genus(t: &Topology) -> Option<u32> {
         return None;
     }
     let twice = 2 - t.euler_characteristic - t.boundary_loops as i64;
-    (twice >= 0 && twice % 2 == 0).then(|| u32::try_from(twice / 2).ok()).flatten()
+    (twice >= 0 && twice % 2 == 0)
+        .then(|| u32::try_from(twice / 2).ok())
+        .flatten()
 }
 
 #[cfg(test)]
@@ -684,13 +719,23 @@ mod tests {
         assert_eq!(
             r.component_sizes,
             vec![
-                ComponentSize { vertices: 4, triangles: 2 },
-                ComponentSize { vertices: 3, triangles: 1 }
+                ComponentSize {
+                    vertices: 4,
+                    triangles: 2
+                },
+                ComponentSize {
+                    vertices: 3,
+                    triangles: 1
+                }
             ]
         );
         assert_eq!(
             r.dropped_components,
-            DroppedComponents { components: 1, vertices: 3, triangles: 1 }
+            DroppedComponents {
+                components: 1,
+                vertices: 3,
+                triangles: 1
+            }
         );
         // cleaned: 7 vertices, 8 edges, 3 triangles; kept: a disk
         assert_eq!(r.euler_characteristic.cleaned, 2);
@@ -704,7 +749,10 @@ mod tests {
         assert!(r.kept.consistently_oriented);
         let text = r.to_string();
         assert!(text.contains("dropped:  2 degenerate triangles (1 repeated index, 1 zero area), 2 duplicate triangles, 2 unreferenced vertices"), "{text}");
-        assert!(text.contains("dropped 1 components (3 vertices, 1 triangles)"), "{text}");
+        assert!(
+            text.contains("dropped 1 components (3 vertices, 1 triangles)"),
+            "{text}"
+        );
         let json = serde_json::to_string(r).unwrap();
         let back: CleaningReport = serde_json::from_str(&json).unwrap();
         assert_eq!(back.component_sizes, r.component_sizes);
@@ -714,7 +762,12 @@ mod tests {
     #[test]
     fn closed_surfaces_have_euler_two() {
         let tetra = raw(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ],
             vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]],
         );
         let octa = raw(
@@ -738,12 +791,20 @@ mod tests {
             ],
         );
         let (p, t) = procedural::icosphere(2);
-        for (name, m, edges) in [("tetra", tetra, 6), ("octa", octa, 12), ("ico", raw(p, t), 480)] {
+        for (name, m, edges) in [
+            ("tetra", tetra, 6),
+            ("octa", octa, 12),
+            ("ico", raw(p, t), 480),
+        ] {
             let r = clean(m).unwrap().report;
             assert_eq!(r.kept.euler_characteristic, 2, "{name}");
             assert_eq!(r.kept.edges, edges, "{name}");
             assert_eq!((r.boundary_edges, r.boundary_loops), (0, 0), "{name}");
-            assert_eq!((r.non_manifold_edges, r.non_manifold_vertices), (0, 0), "{name}");
+            assert_eq!(
+                (r.non_manifold_edges, r.non_manifold_vertices),
+                (0, 0),
+                "{name}"
+            );
             assert!(r.kept.consistently_oriented, "{name}");
             assert_eq!(r.genus, Some(0), "{name}");
             assert_eq!(r.components, 1, "{name}");
@@ -798,7 +859,13 @@ mod tests {
     #[test]
     fn bow_tie_has_one_non_manifold_vertex() {
         let m = raw(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [-1.0, -1.0, 0.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [-1.0, 0.0, 0.0],
+                [-1.0, -1.0, 0.0],
+            ],
             vec![[0, 1, 2], [0, 3, 4]],
         );
         let r = clean(m).unwrap().report;
@@ -813,7 +880,13 @@ mod tests {
     #[test]
     fn three_triangles_on_one_edge() {
         let m = raw(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -1.0, 0.0], [0.5, 0.0, 1.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.5, 1.0, 0.0],
+                [0.5, -1.0, 0.0],
+                [0.5, 0.0, 1.0],
+            ],
             vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
         );
         let r = clean(m).unwrap().report;
@@ -831,14 +904,22 @@ mod tests {
         for i in 0..n {
             let t = std::f64::consts::TAU * f64::from(i) / f64::from(n);
             let c = [2.0 * t.cos(), 2.0 * t.sin(), 0.0];
-            let w = [0.5 * (t / 2.0).cos() * t.cos(), 0.5 * (t / 2.0).cos() * t.sin(), 0.5 * (t / 2.0).sin()];
+            let w = [
+                0.5 * (t / 2.0).cos() * t.cos(),
+                0.5 * (t / 2.0).cos() * t.sin(),
+                0.5 * (t / 2.0).sin(),
+            ];
             positions[i as usize] = [c[0] + w[0], c[1] + w[1], c[2] + w[2]];
             positions[(n + i) as usize] = [c[0] - w[0], c[1] - w[1], c[2] - w[2]];
         }
         let mut triangles = Vec::new();
         for i in 0..n {
             let (top, bottom) = (i, n + i);
-            let (next_top, next_bottom) = if i + 1 < n { (i + 1, n + i + 1) } else { (n, 0) };
+            let (next_top, next_bottom) = if i + 1 < n {
+                (i + 1, n + i + 1)
+            } else {
+                (n, 0)
+            };
             triangles.push([top, bottom, next_bottom]);
             triangles.push([top, next_bottom, next_top]);
         }
@@ -854,7 +935,12 @@ mod tests {
     #[test]
     fn inconsistent_but_orientable() {
         let m = raw(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -1.0, 0.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.5, 1.0, 0.0],
+                [0.5, -1.0, 0.0],
+            ],
             vec![[0, 1, 2], [0, 1, 3]],
         );
         let mesh = clean(m).unwrap();
@@ -868,7 +954,14 @@ mod tests {
     #[test]
     fn ties_keep_the_component_first_in_the_file() {
         let m = raw(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [5.0, 0.0, 0.0], [6.0, 0.0, 0.0], [5.0, 1.0, 0.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0, 0.0, 0.0],
+                [6.0, 0.0, 0.0],
+                [5.0, 1.0, 0.0],
+            ],
             vec![[3, 4, 5], [0, 1, 2]],
         );
         let mesh = clean(m).unwrap();
@@ -882,14 +975,30 @@ mod tests {
         let e = clean(raw(vec![[0.0; 3]; 3], vec![])).unwrap_err();
         assert!(matches!(e, LoadError::EmptyMesh { .. }), "{e}");
         let e = clean(raw(vec![[0.0; 3]; 3], vec![[0, 1, 2], [0, 0, 1]])).unwrap_err();
-        assert!(e.to_string().contains("1 repeated index, 1 zero area"), "{e}");
+        assert!(
+            e.to_string().contains("1 repeated index, 1 zero area"),
+            "{e}"
+        );
         let e = clean(raw(vec![[0.0; 3]; 3], vec![[0, 1, 3]])).unwrap_err();
         assert!(
-            matches!(e, LoadError::IndexOutOfRange { index: 3, at: Location::Triangle { triangle: 0, face: 0 }, .. }),
+            matches!(
+                e,
+                LoadError::IndexOutOfRange {
+                    index: 3,
+                    at: Location::Triangle {
+                        triangle: 0,
+                        face: 0
+                    },
+                    ..
+                }
+            ),
             "{e}"
         );
         let e = clean(raw(vec![[0.0, f64::NAN, 0.0]; 3], vec![[0, 1, 2]])).unwrap_err();
-        assert!(matches!(e, LoadError::NonFiniteCoordinate { vertex: 0, .. }), "{e}");
+        assert!(
+            matches!(e, LoadError::NonFiniteCoordinate { vertex: 0, .. }),
+            "{e}"
+        );
         let mut m = raw(vec![[0.0; 3]; 3], vec![[0, 1, 2]]);
         m.triangle_to_input.clear();
         assert!(matches!(clean(m).unwrap_err(), LoadError::Malformed { .. }));
@@ -899,12 +1008,20 @@ mod tests {
     fn zero_area_threshold_is_relative() {
         let flat = |eps: f64| {
             raw(
-                vec![[0.0, 0.0, 0.0], [1.0e6, 0.0, 0.0], [2.0e6, eps, 0.0], [0.0, 1.0e6, 0.0]],
+                vec![
+                    [0.0, 0.0, 0.0],
+                    [1.0e6, 0.0, 0.0],
+                    [2.0e6, eps, 0.0],
+                    [0.0, 1.0e6, 0.0],
+                ],
                 vec![[0, 1, 2], [0, 1, 3]],
             )
         };
         assert_eq!(clean(flat(0.0)).unwrap().report.zero_area_faces_dropped, 1);
-        assert_eq!(clean(flat(1.0e-9)).unwrap().report.zero_area_faces_dropped, 1);
+        assert_eq!(
+            clean(flat(1.0e-9)).unwrap().report.zero_area_faces_dropped,
+            1
+        );
         assert_eq!(clean(flat(1.0)).unwrap().report.zero_area_faces_dropped, 0);
     }
 }

@@ -12,8 +12,9 @@ pub enum Location {
     /// A PLY element: its name and 0-based index within that element, with the 1-based line
     /// (ASCII PLY) or the byte offset where reading stopped (binary PLY) when known.
     Element {
-        /// Element name from the header, e.g. `vertex`, `face`, `tristrips`.
-        name: String,
+        /// Element name from the header, e.g. `vertex`, `face`, `tristrips` (boxed to keep
+        /// [`LoadError`] small).
+        name: Box<str>,
         /// 0-based index of the element entry.
         index: usize,
         /// 1-based line, for ASCII PLY.
@@ -62,6 +63,24 @@ impl fmt::Display for Location {
     }
 }
 
+/// What ended too early in [`LoadError::UnexpectedEof`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndOf {
+    /// The file ended before the data its header promised.
+    File,
+    /// A line (an OFF/OBJ/ASCII PLY record) has fewer values than it needs.
+    Line,
+}
+
+impl fmt::Display for EndOf {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            EndOf::File => "file",
+            EndOf::Line => "line",
+        })
+    }
+}
+
 /// Why a mesh could not be loaded. Each variant names the file (`path`) and, where it
 /// applies, the position in it (`at`).
 #[derive(Debug, thiserror::Error)]
@@ -100,8 +119,8 @@ pub enum LoadError {
         path: PathBuf,
         /// Where the missing data should have been.
         at: Location,
-        /// `file` or `line`.
-        what: &'static str,
+        /// Whether the file or only the line ended early.
+        what: EndOf,
         /// What was expected there.
         expected: String,
     },
@@ -222,9 +241,9 @@ impl LoadError {
             | LoadError::FaceTooSmall { at, .. }
             | LoadError::CountExceedsFile { at, .. }
             | LoadError::Malformed { at, .. } => Some(at),
-            LoadError::Io { .. } | LoadError::UnknownExtension { .. } | LoadError::EmptyMesh { .. } => {
-                None
-            }
+            LoadError::Io { .. }
+            | LoadError::UnknownExtension { .. }
+            | LoadError::EmptyMesh { .. } => None,
         }
     }
 
@@ -247,5 +266,17 @@ pub(crate) fn token_text(token: &[u8]) -> String {
         t
     } else {
         s.into_owned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Clippy's `result_large_err` fires at 128 bytes, in this crate and in every caller
+    /// that returns `Result<_, LoadError>`: keep the error below it.
+    #[test]
+    fn error_stays_small() {
+        assert!(size_of::<LoadError>() < 128, "{}", size_of::<LoadError>());
     }
 }

@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub use clean::{ZERO_AREA_RELATIVE, clean};
-pub use error::{LoadError, Location};
+pub use error::{EndOf, LoadError, Location};
 pub use obj::parse_obj;
 pub use off::parse_off;
 pub use ply::parse_ply;

@@ -23,7 +23,7 @@ use std::path::Path;
 
 use crate::error::token_text;
 use crate::text::{Lines, Tokens, parse_f64, parse_i64};
-use crate::{FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
+use crate::{EndOf, FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
 
 /// Parses the bytes of an OBJ file; `path` is used in errors and the report.
 pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
@@ -47,7 +47,7 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
                     let token = tokens.next().ok_or_else(|| LoadError::UnexpectedEof {
                         path: path.to_owned(),
                         at: Location::Line(line),
-                        what: "line",
+                        what: EndOf::Line,
                         expected: format!("coordinate {} of a vertex", ["x", "y", "z"][axis]),
                     })?;
                     *slot = parse_f64(token).ok_or_else(|| LoadError::UnparsableNumber {
@@ -175,11 +175,19 @@ mod tests {
         assert_eq!(m.positions[4], [0.0, 0.0, 1.0]);
         assert_eq!(
             m.triangles,
-            vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 5, 1], [4, 1, 0], [4, 0, 6]]
+            vec![
+                [0, 1, 2],
+                [0, 2, 3],
+                [4, 5, 6],
+                [4, 5, 1],
+                [4, 1, 0],
+                [4, 0, 6]
+            ]
         );
         assert_eq!(m.triangle_to_input, vec![0, 0, 1, 2, 2, 2]);
         assert_eq!(m.input_faces, 3);
-        let sizes: Vec<(usize, usize)> = m.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
+        let sizes: Vec<(usize, usize)> =
+            m.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
         assert_eq!(sizes, vec![(3, 1), (4, 1), (5, 1)]);
     }
 
@@ -195,17 +203,42 @@ mod tests {
         assert!(
             matches!(
                 e,
-                LoadError::IndexOutOfRange { at: Location::Line(4), face: 0, index: 3, vertex_count: 3, .. }
+                LoadError::IndexOutOfRange {
+                    at: Location::Line(4),
+                    face: 0,
+                    index: 3,
+                    vertex_count: 3,
+                    ..
+                }
             ),
             "{e}"
         );
         let e = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -4 1 2\n").unwrap_err();
-        assert!(matches!(e, LoadError::IndexOutOfRange { index: -1, .. }), "{e}");
+        assert!(
+            matches!(e, LoadError::IndexOutOfRange { index: -1, .. }),
+            "{e}"
+        );
         let e = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").unwrap_err();
-        assert!(matches!(e, LoadError::IndexOutOfRange { at: Location::Line(4), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::IndexOutOfRange {
+                    at: Location::Line(4),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let e = parse("v 0 0 0\nv 1 0 0\n\nf 1 2\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::FaceTooSmall { at: Location::Line(4), vertices: 2, .. }),
+            matches!(
+                e,
+                LoadError::FaceTooSmall {
+                    at: Location::Line(4),
+                    vertices: 2,
+                    ..
+                }
+            ),
             "{e}"
         );
         let e = parse("v 0 0 0\nv 1 0 x\n").unwrap_err();
@@ -214,14 +247,39 @@ mod tests {
             "{e}"
         );
         let e = parse("v 0 0 0\nv 1 0\n").unwrap_err();
-        assert!(matches!(e, LoadError::UnexpectedEof { at: Location::Line(2), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    at: Location::Line(2),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let e = parse("v 0 0 0\nv 1 NaN 0\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::NonFiniteCoordinate { at: Location::Line(2), vertex: 1, .. }),
+            matches!(
+                e,
+                LoadError::NonFiniteCoordinate {
+                    at: Location::Line(2),
+                    vertex: 1,
+                    ..
+                }
+            ),
             "{e}"
         );
         let e = parse("v 0 0 0\nf 1 a 1\n").unwrap_err();
-        assert!(matches!(e, LoadError::UnparsableNumber { at: Location::Line(2), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::UnparsableNumber {
+                    at: Location::Line(2),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().starts_with("test.obj: line 2: "), "{e}");
     }
 }

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use crate::error::token_text;
 use crate::text::{Lines, Tokens, parse_f64, parse_i64};
-use crate::{FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
+use crate::{EndOf, FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
 
 /// Parses the bytes of an OFF file; `path` is used in errors and the report.
 pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
@@ -29,7 +29,7 @@ pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
         return Err(LoadError::UnexpectedEof {
             path: path.to_owned(),
             at: Location::Line(lines.line().max(1)),
-            what: "file",
+            what: EndOf::File,
             expected: "an OFF header".into(),
         });
     };
@@ -49,7 +49,7 @@ pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
                     return Err(LoadError::UnexpectedEof {
                         path: path.to_owned(),
                         at: Location::Line(lines.line() + 1),
-                        what: "file",
+                        what: EndOf::File,
                         expected: "the vertex and face counts".into(),
                     });
                 }
@@ -57,12 +57,14 @@ pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
         }
     };
     let mut count = |what: &str| -> Result<u64, LoadError> {
-        let token = count_tokens.next().ok_or_else(|| LoadError::UnexpectedEof {
-            path: path.to_owned(),
-            at: Location::Line(count_line),
-            what: "line",
-            expected: format!("the {what} count"),
-        })?;
+        let token = count_tokens
+            .next()
+            .ok_or_else(|| LoadError::UnexpectedEof {
+                path: path.to_owned(),
+                at: Location::Line(count_line),
+                what: EndOf::Line,
+                expected: format!("the {what} count"),
+            })?;
         let value = parse_i64(token).ok_or_else(|| LoadError::UnparsableNumber {
             path: path.to_owned(),
             at: Location::Line(count_line),
@@ -110,7 +112,7 @@ pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
             let token = tokens.next().ok_or_else(|| LoadError::UnexpectedEof {
                 path: path.to_owned(),
                 at: Location::Line(line),
-                what: "line",
+                what: EndOf::Line,
                 expected: format!("coordinate {} of vertex {v}", ["x", "y", "z"][axis]),
             })?;
             *slot = parse_f64(token).ok_or_else(|| LoadError::UnparsableNumber {
@@ -135,7 +137,9 @@ pub fn parse_off(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
         let Some((line, mut tokens)) = lines.next_nonempty() else {
             return Err(eof(path, &lines, format!("face {f} of {face_count}")));
         };
-        let n = next_int(&mut tokens, path, line, || format!("vertex count of face {f}"))?;
+        let n = next_int(&mut tokens, path, line, || {
+            format!("vertex count of face {f}")
+        })?;
         if n < 3 {
             return Err(LoadError::FaceTooSmall {
                 path: path.to_owned(),
@@ -225,7 +229,7 @@ fn next_int(
         return Err(LoadError::UnexpectedEof {
             path: path.to_owned(),
             at: Location::Line(line),
-            what: "line",
+            what: EndOf::Line,
             expected: what(),
         });
     };
@@ -240,7 +244,7 @@ fn eof(path: &Path, lines: &Lines<'_>, expected: String) -> LoadError {
     LoadError::UnexpectedEof {
         path: path.to_owned(),
         at: Location::Line(lines.line() + 1),
-        what: "file",
+        what: EndOf::File,
         expected,
     }
 }
@@ -285,7 +289,8 @@ mod tests {
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [3, 2, 4]]);
         assert_eq!(m.triangle_to_input, vec![0, 0, 1]);
         assert_eq!(m.input_faces, 2);
-        let sizes: Vec<(usize, usize)> = m.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
+        let sizes: Vec<(usize, usize)> =
+            m.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
         assert_eq!(sizes, vec![(3, 1), (4, 1)]);
     }
 
@@ -298,10 +303,22 @@ mod tests {
         }
         let m = parse("3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 2 1 0\n").unwrap();
         assert_eq!(m.triangles, vec![[2, 1, 0]]);
-        for bad in ["4OFF\n", "OFF BINARY\n1 0 0\n", "XOFF\n", "PLY\n", "nOFF 4\n"] {
+        for bad in [
+            "4OFF\n",
+            "OFF BINARY\n1 0 0\n",
+            "XOFF\n",
+            "PLY\n",
+            "nOFF 4\n",
+        ] {
             let e = parse(bad).unwrap_err();
             assert!(
-                matches!(e, LoadError::MalformedHeader { at: Location::Line(1), .. }),
+                matches!(
+                    e,
+                    LoadError::MalformedHeader {
+                        at: Location::Line(1),
+                        ..
+                    }
+                ),
                 "{bad:?}: {e}"
             );
         }
@@ -312,13 +329,29 @@ mod tests {
         let path = Path::new("test.off");
         // truncated: promises 3 vertices, has 2
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0 0\n").unwrap_err();
-        assert!(matches!(e, LoadError::UnexpectedEof { at: Location::Line(5), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    at: Location::Line(5),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert_eq!(e.path(), path);
         assert!(e.to_string().starts_with("test.off: line 5"), "{e}");
         // a vertex line with two coordinates
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::UnexpectedEof { at: Location::Line(4), what: "line", .. }),
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    at: Location::Line(4),
+                    what: EndOf::Line,
+                    ..
+                }
+            ),
             "{e}"
         );
         // bad number
@@ -333,32 +366,66 @@ mod tests {
         // NaN coordinate
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::NonFiniteCoordinate { at: Location::Line(5), vertex: 2, .. }),
+            matches!(
+                e,
+                LoadError::NonFiniteCoordinate {
+                    at: Location::Line(5),
+                    vertex: 2,
+                    ..
+                }
+            ),
             "{e}"
         );
         let e = parse("OFF\n3 1 0\n0 0 0\ninf 0 0\n0 1 0\n3 0 1 2\n").unwrap_err();
-        assert!(matches!(e, LoadError::NonFiniteCoordinate { vertex: 1, .. }), "{e}");
+        assert!(
+            matches!(e, LoadError::NonFiniteCoordinate { vertex: 1, .. }),
+            "{e}"
+        );
         // index out of range, and negative
         let e = parse("OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 3\n").unwrap_err();
         assert!(
             matches!(
                 e,
-                LoadError::IndexOutOfRange { at: Location::Line(7), face: 1, index: 3, vertex_count: 3, .. }
+                LoadError::IndexOutOfRange {
+                    at: Location::Line(7),
+                    face: 1,
+                    index: 3,
+                    vertex_count: 3,
+                    ..
+                }
             ),
             "{e}"
         );
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n").unwrap_err();
-        assert!(matches!(e, LoadError::IndexOutOfRange { index: -1, .. }), "{e}");
+        assert!(
+            matches!(e, LoadError::IndexOutOfRange { index: -1, .. }),
+            "{e}"
+        );
         // face with 2 vertices
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::FaceTooSmall { at: Location::Line(6), face: 0, vertices: 2, .. }),
+            matches!(
+                e,
+                LoadError::FaceTooSmall {
+                    at: Location::Line(6),
+                    face: 0,
+                    vertices: 2,
+                    ..
+                }
+            ),
             "{e}"
         );
         // face line shorter than its count
         let e = parse("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n").unwrap_err();
         assert!(
-            matches!(e, LoadError::UnexpectedEof { at: Location::Line(6), what: "line", .. }),
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    at: Location::Line(6),
+                    what: EndOf::Line,
+                    ..
+                }
+            ),
             "{e}"
         );
         // missing counts
@@ -367,7 +434,16 @@ mod tests {
         let e = parse("").unwrap_err();
         assert!(matches!(e, LoadError::UnexpectedEof { .. }), "{e}");
         let e = parse("OFF\n-3 1 0\n").unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(2), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(2),
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 
     #[test]
@@ -392,6 +468,15 @@ mod tests {
         // Plausible for the file size but not present: ends in an EOF error, not a panic.
         let e = parse("OFF\n3 30 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n# padding padding padding\n")
             .unwrap_err();
-        assert!(matches!(e, LoadError::UnexpectedEof { what: "file", .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    what: EndOf::File,
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 }

@@ -29,7 +29,7 @@ use ply_rs_bw::ply::{
 };
 
 use crate::error::token_text;
-use crate::{FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
+use crate::{EndOf, FaceSink, LoadError, Location, MAX_VERTICES, MeshFormat, RawMesh};
 
 /// Parses the bytes of a PLY file (any encoding); `path` is used in errors and the report.
 pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
@@ -84,7 +84,10 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
 
     let ascii = header.encoding == Encoding::Ascii;
     let vertex_first_line = payload_line_of(&header, "vertex", payload_start, bytes);
-    if let Some(v) = positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+    if let Some(v) = positions
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite()))
+    {
         return Err(LoadError::NonFiniteCoordinate {
             path: path.to_owned(),
             at: Location::Element {
@@ -116,7 +119,7 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
     for (name, lists, first_line) in &faces {
         for (index, list) in lists.iter().enumerate() {
             let at = Location::Element {
-                name: name.clone(),
+                name: name.as_str().into(),
                 index,
                 line: ascii.then_some(first_line + index),
                 byte_offset: None,
@@ -149,7 +152,12 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<RawMesh, LoadError> {
 }
 
 /// 1-based line of the first payload entry of `element` in an ASCII file, else `None`.
-fn payload_line_of(header: &Header, element: &str, payload_start: usize, bytes: &[u8]) -> Option<usize> {
+fn payload_line_of(
+    header: &Header,
+    element: &str,
+    payload_start: usize,
+    bytes: &[u8],
+) -> Option<usize> {
     if header.encoding != Encoding::Ascii {
         return None;
     }
@@ -181,11 +189,15 @@ fn check_header_names(header: &[u8], path: &Path) -> Result<HashMap<String, usiz
             Some("element") => {
                 properties.clear();
                 let name = words.next().unwrap_or_default().to_owned();
-                elements.insert(name.clone(), number).map(|_| format!("element '{name}'"))
+                elements
+                    .insert(name.clone(), number)
+                    .map(|_| format!("element '{name}'"))
             }
             Some("property") => {
                 let name = words.last().unwrap_or_default().to_owned();
-                properties.insert(name.clone(), number).map(|_| format!("property '{name}'"))
+                properties
+                    .insert(name.clone(), number)
+                    .map(|_| format!("property '{name}'"))
             }
             _ => None,
         };
@@ -222,7 +234,10 @@ fn check_layout(
         match vertex.properties.get(axis).map(|p| &p.data_type) {
             Some(PropertyType::Scalar(_)) => {}
             Some(PropertyType::List(..)) => {
-                return Err(fail("vertex", format!("vertex property '{axis}' is a list")));
+                return Err(fail(
+                    "vertex",
+                    format!("vertex property '{axis}' is a list"),
+                ));
             }
             None => return Err(fail("vertex", format!("vertex has no property '{axis}'"))),
         }
@@ -331,7 +346,7 @@ impl ElementContext<'_> {
         let line = e.line().unwrap_or(self.first_line);
         let index = line.saturating_sub(self.first_line);
         let at = Location::Element {
-            name: self.def.name.clone(),
+            name: self.def.name.as_str().into(),
             index,
             line: ascii.then_some(line),
             byte_offset: (!ascii).then(|| self.bytes.len().saturating_sub(remaining)),
@@ -341,15 +356,15 @@ impl ElementContext<'_> {
             return LoadError::UnexpectedEof {
                 path,
                 at,
-                what: "file",
+                what: EndOf::File,
                 expected: format!("{} '{}' entries", self.def.count, self.def.name),
             };
         }
-        if ascii
-            && let Some(text) = nth_line(self.bytes, line)
-        {
+        if ascii && let Some(text) = nth_line(self.bytes, line) {
             match diagnose_ascii(text, self.def) {
-                Diagnosis::BadToken(token) => return LoadError::UnparsableNumber { path, at, token },
+                Diagnosis::BadToken(token) => {
+                    return LoadError::UnparsableNumber { path, at, token };
+                }
                 Diagnosis::NonFinite => {
                     return LoadError::NonFiniteCoordinate {
                         path,
@@ -361,7 +376,7 @@ impl ElementContext<'_> {
                     return LoadError::UnexpectedEof {
                         path,
                         at,
-                        what: "line",
+                        what: EndOf::Line,
                         expected,
                     };
                 }
@@ -382,7 +397,7 @@ fn header_error(path: &Path, e: &ParseError) -> LoadError {
         return LoadError::UnexpectedEof {
             path: path.to_owned(),
             at,
-            what: "file",
+            what: EndOf::File,
             expected: "a complete PLY header ending in 'end_header'".into(),
         };
     }
@@ -450,7 +465,10 @@ fn diagnose_ascii(text: &[u8], def: &ElementDef) -> Diagnosis {
                 if !scalar_ok(token, count_type) {
                     return Diagnosis::BadToken(token_text(token));
                 }
-                let Some(n) = std::str::from_utf8(token).ok().and_then(|s| s.parse::<usize>().ok()) else {
+                let Some(n) = std::str::from_utf8(token)
+                    .ok()
+                    .and_then(|s| s.parse::<usize>().ok())
+                else {
                     return Diagnosis::Unknown;
                 };
                 for k in 0..n {
@@ -577,7 +595,11 @@ impl FaceDecoder<'_> {
         result?;
         let pushed = self.sink.push_polygon(&polygon);
         self.polygon = polygon;
-        if pushed { Ok(()) } else { Err(self.too_many(at)) }
+        if pushed {
+            Ok(())
+        } else {
+            Err(self.too_many(at))
+        }
     }
 
     fn strip(&mut self, list: &FaceElem, at: Location) -> Result<(), LoadError> {
@@ -603,7 +625,11 @@ impl FaceDecoder<'_> {
             if run_len >= 2 {
                 let k = run_len - 2;
                 let [a, b] = run;
-                let triangle = if k % 2 == 0 { [a, b, c] } else { [b, a, c] };
+                let triangle = if k.is_multiple_of(2) {
+                    [a, b, c]
+                } else {
+                    [b, a, c]
+                };
                 if a == b || b == c || a == c {
                     self.strip_skipped += 1;
                 } else if !self.sink.push_triangle(triangle) {
@@ -771,7 +797,15 @@ mod tests {
     fn ascii_with_extra_properties_and_elements() {
         let m = parse(ASCII_QUAD.as_bytes()).unwrap();
         assert_eq!(m.format, MeshFormat::PlyAscii);
-        assert_eq!(m.positions, vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.5], [0.0, 1.0, 0.0]]);
+        assert_eq!(
+            m.positions,
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.5],
+                [0.0, 1.0, 0.0]
+            ]
+        );
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 3, 1]]);
         assert_eq!(m.triangle_to_input, vec![0, 1, 1]);
         assert_eq!(m.input_faces, 2);
@@ -780,15 +814,30 @@ mod tests {
     /// Writes a binary PLY: 4 vertices (float x y z + an ignored uchar), faces as
     /// `list <count_type> <index_type> <name>`, in the requested byte order.
     fn binary(big_endian: bool, count_type: &str, index_type: &str, name: &str) -> Vec<u8> {
-        let format = if big_endian { "binary_big_endian" } else { "binary_little_endian" };
+        let format = if big_endian {
+            "binary_big_endian"
+        } else {
+            "binary_little_endian"
+        };
         let mut out = format!(
             "ply\nformat {format} 1.0\nelement vertex 4\nproperty float x\nproperty float y\n\
              property float z\nproperty uchar alpha\nelement face 2\n\
              property list {count_type} {index_type} {name}\nend_header\n"
         )
         .into_bytes();
-        let f32b = |v: f32| if big_endian { v.to_be_bytes() } else { v.to_le_bytes() };
-        for p in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 2.5]] {
+        let f32b = |v: f32| {
+            if big_endian {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            }
+        };
+        for p in [
+            [0.0f32, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 2.5],
+        ] {
             for c in p {
                 out.extend_from_slice(&f32b(c));
             }
@@ -797,8 +846,12 @@ mod tests {
         let int = |v: u32, t: &str| -> Vec<u8> {
             match (t, big_endian) {
                 ("uchar" | "uint8" | "char" | "int8", _) => vec![v as u8],
-                ("ushort" | "uint16" | "short" | "int16", false) => (v as u16).to_le_bytes().to_vec(),
-                ("ushort" | "uint16" | "short" | "int16", true) => (v as u16).to_be_bytes().to_vec(),
+                ("ushort" | "uint16" | "short" | "int16", false) => {
+                    (v as u16).to_le_bytes().to_vec()
+                }
+                ("ushort" | "uint16" | "short" | "int16", true) => {
+                    (v as u16).to_be_bytes().to_vec()
+                }
                 (_, false) => v.to_le_bytes().to_vec(),
                 (_, true) => v.to_be_bytes().to_vec(),
             }
@@ -827,10 +880,18 @@ mod tests {
             ] {
                 let m = parse(&binary(big, count, index, "vertex_indices"))
                     .unwrap_or_else(|e| panic!("{big} {count} {index}: {e}"));
-                let want = if big { MeshFormat::PlyBinaryBigEndian } else { MeshFormat::PlyBinaryLittleEndian };
+                let want = if big {
+                    MeshFormat::PlyBinaryBigEndian
+                } else {
+                    MeshFormat::PlyBinaryLittleEndian
+                };
                 assert_eq!(m.format, want);
                 assert_eq!(m.positions[3], [0.0, 1.0, 2.5], "{big} {count} {index}");
-                assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]], "{big} {count} {index}");
+                assert_eq!(
+                    m.triangles,
+                    vec![[0, 1, 2], [0, 2, 3]],
+                    "{big} {count} {index}"
+                );
             }
         }
     }
@@ -854,18 +915,31 @@ mod tests {
         let m = parse(text.as_bytes()).unwrap();
         assert_eq!(
             m.triangles,
-            vec![[0, 1, 2], [2, 1, 3], [2, 3, 4], [5, 4, 3], [3, 4, 2], [3, 2, 1]]
+            vec![
+                [0, 1, 2],
+                [2, 1, 3],
+                [2, 3, 4],
+                [5, 4, 3],
+                [3, 4, 2],
+                [3, 2, 1]
+            ]
         );
         assert_eq!(m.triangle_to_input, vec![0, 1, 2, 3, 4, 5]);
         assert_eq!(m.input_faces, 6);
         assert_eq!(m.strip_degenerate_triangles_skipped, 2);
 
         // binary little-endian strip with uint indices and 0xFFFFFFFF restart
-        let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n\
+        let mut bytes =
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n\
             property float y\nproperty float z\nelement tristrips 1\n\
             property list int uint vertex_indices\nend_header\n"
-            .to_vec();
-        for p in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]] {
+                .to_vec();
+        for p in [
+            [0.0f32, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ] {
             for c in p {
                 bytes.extend_from_slice(&c.to_le_bytes());
             }
@@ -886,8 +960,17 @@ mod tests {
         bytes.truncate(bytes.len() - 3);
         let e = parse(&bytes).unwrap_err();
         match &e {
-            LoadError::UnexpectedEof { at: Location::Element { name, index, line, byte_offset }, .. } => {
-                assert_eq!((name.as_str(), *index, *line), ("face", 1, None));
+            LoadError::UnexpectedEof {
+                at:
+                    Location::Element {
+                        name,
+                        index,
+                        line,
+                        byte_offset,
+                    },
+                ..
+            } => {
+                assert_eq!((&**name, *index, *line), ("face", 1, None));
                 assert_eq!(*byte_offset, Some(bytes.len()));
             }
             other => panic!("{other}"),
@@ -900,23 +983,50 @@ mod tests {
         let text = ASCII_QUAD.replace("1 0 0 255", "1 zz 0 255");
         let e = parse(text.as_bytes()).unwrap_err();
         match &e {
-            LoadError::UnparsableNumber { at: Location::Element { name, index, line, .. }, token, .. } => {
-                assert_eq!((name.as_str(), *index, *line, token.as_str()), ("vertex", 1, Some(17), "zz"));
+            LoadError::UnparsableNumber {
+                at: Location::Element {
+                    name, index, line, ..
+                },
+                token,
+                ..
+            } => {
+                assert_eq!(
+                    (&**name, *index, *line, token.as_str()),
+                    ("vertex", 1, Some(17), "zz")
+                );
             }
             other => panic!("{other}"),
         }
-        assert!(e.to_string().contains("test.ply: element 'vertex' #1 (line 17)"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("test.ply: element 'vertex' #1 (line 17)"),
+            "{e}"
+        );
         // ASCII nan coordinate
         let text = ASCII_QUAD.replace("1 1 0.5 255", "1 nan 0.5 255");
         let e = parse(text.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::NonFiniteCoordinate { vertex: 2, .. }), "{e}");
+        assert!(
+            matches!(e, LoadError::NonFiniteCoordinate { vertex: 2, .. }),
+            "{e}"
+        );
         // binary NaN coordinate
         let mut bytes = binary(true, "uchar", "int", "vertex_indices");
-        let start = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let start = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
         bytes[start + 13 + 4..start + 13 + 8].copy_from_slice(&f32::NAN.to_be_bytes());
         let e = parse(&bytes).unwrap_err();
         assert!(
-            matches!(e, LoadError::NonFiniteCoordinate { vertex: 1, at: Location::Element { index: 1, .. }, .. }),
+            matches!(
+                e,
+                LoadError::NonFiniteCoordinate {
+                    vertex: 1,
+                    at: Location::Element { index: 1, .. },
+                    ..
+                }
+            ),
             "{e}"
         );
         // index out of range
@@ -925,34 +1035,105 @@ mod tests {
         assert!(
             matches!(
                 &e,
-                LoadError::IndexOutOfRange { face: 0, index: 4, vertex_count: 4, at: Location::Element { line: Some(20), .. }, .. }
+                LoadError::IndexOutOfRange {
+                    face: 0,
+                    index: 4,
+                    vertex_count: 4,
+                    at: Location::Element { line: Some(20), .. },
+                    ..
+                }
             ),
             "{e}"
         );
         // face with 2 vertices
         let text = ASCII_QUAD.replace("3 0 1 2 7", "2 0 1 7");
         let e = parse(text.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::FaceTooSmall { face: 0, vertices: 2, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::FaceTooSmall {
+                    face: 0,
+                    vertices: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         // list shorter than its count
         let text = ASCII_QUAD.replace("3 0 1 2 7", "3 0 1");
         let e = parse(text.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::UnexpectedEof { what: "line", .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::UnexpectedEof {
+                    what: EndOf::Line,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         // malformed header
-        let e = parse(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty flot x\nend_header\n").unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(4), .. }), "{e}");
+        let e = parse(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty flot x\nend_header\n")
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(4),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let e = parse(b"plx\n").unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(1), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(1),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let e = parse(b"ply\nformat ascii 1.0\nelement vertex 1\n").unwrap_err();
         assert!(matches!(e, LoadError::UnexpectedEof { .. }), "{e}");
         let dup = ASCII_QUAD.replace("property double z", "property double x");
         let e = parse(dup.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(7), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(7),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let no_z = ASCII_QUAD.replace("property double z", "property double w");
         let e = parse(no_z.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(4), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(4),
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let float_list = ASCII_QUAD.replace("list uchar int", "list uchar float");
         let e = parse(float_list.as_bytes()).unwrap_err();
-        assert!(matches!(e, LoadError::MalformedHeader { at: Location::Line(9), .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LoadError::MalformedHeader {
+                    at: Location::Line(9),
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 
     #[test]
@@ -966,7 +1147,14 @@ mod tests {
             bytes.extend_from_slice(&[b'0'; 100]);
             let e = parse(&bytes).unwrap_err();
             assert!(
-                matches!(&e, LoadError::CountExceedsFile { count: 1_000_000_000_000, at: Location::Line(3), .. }),
+                matches!(
+                    &e,
+                    LoadError::CountExceedsFile {
+                        count: 1_000_000_000_000,
+                        at: Location::Line(3),
+                        ..
+                    }
+                ),
                 "{format}: {e}"
             );
         }

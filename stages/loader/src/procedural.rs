@@ -75,13 +75,24 @@ pub fn grid(nx: usize, ny: usize, width: f64, height: f64) -> Surface {
     let index = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
     let positions = (0..=ny)
         .flat_map(|j| {
-            (0..=nx).map(move |i| [width * i as f64 / nx as f64, height * j as f64 / ny as f64, 0.0])
+            (0..=nx).map(move |i| {
+                [
+                    width * i as f64 / nx as f64,
+                    height * j as f64 / ny as f64,
+                    0.0,
+                ]
+            })
         })
         .collect();
     let mut triangles = Vec::with_capacity(2 * nx * ny);
     for j in 0..ny {
         for i in 0..nx {
-            let (a, b, c, d) = (index(i, j), index(i + 1, j), index(i + 1, j + 1), index(i, j + 1));
+            let (a, b, c, d) = (
+                index(i, j),
+                index(i + 1, j),
+                index(i + 1, j + 1),
+                index(i, j + 1),
+            );
             if (i + j) % 2 == 0 {
                 triangles.extend_from_slice(&[[a, b, c], [a, c, d]]);
             } else {
@@ -99,11 +110,11 @@ pub fn demo_figure(subdivisions: u32) -> (Surface, Vec<u32>) {
     let (sphere, triangles) = icosphere(subdivisions);
     // Bump directions and heights; every off-plane bump has its mirror twin.
     let bumps: [([f64; 3], f64, f64); 6] = [
-        ([0.0, 1.0, 0.15], 0.9, 0.35),   // head
-        ([0.0, -0.6, -1.0], 0.6, 0.30),  // tail
-        ([0.9, 0.35, 0.2], 1.3, 0.30),   // right arm
-        ([-0.9, 0.35, 0.2], 1.3, 0.30),  // left arm
-        ([0.45, -1.0, 0.25], 1.1, 0.32), // right leg
+        ([0.0, 1.0, 0.15], 0.9, 0.35),    // head
+        ([0.0, -0.6, -1.0], 0.6, 0.30),   // tail
+        ([0.9, 0.35, 0.2], 1.3, 0.30),    // right arm
+        ([-0.9, 0.35, 0.2], 1.3, 0.30),   // left arm
+        ([0.45, -1.0, 0.25], 1.1, 0.32),  // right leg
         ([-0.45, -1.0, 0.25], 1.1, 0.32), // left leg
     ];
     let radius = |u: [f64; 3]| {
@@ -124,7 +135,8 @@ pub fn demo_figure(subdivisions: u32) -> (Surface, Vec<u32>) {
             [r * u[0], r * u[1], 0.7 * r * u[2]]
         })
         .collect();
-    let mut by_position: std::collections::HashMap<[i64; 3], u32> = std::collections::HashMap::new();
+    let mut by_position: std::collections::HashMap<[i64; 3], u32> =
+        std::collections::HashMap::new();
     let key = |p: [f64; 3]| p.map(|c| (c * 1e9).round() as i64);
     for (i, &u) in sphere.iter().enumerate() {
         by_position.insert(key(u), i as u32);
@@ -132,7 +144,12 @@ pub fn demo_figure(subdivisions: u32) -> (Surface, Vec<u32>) {
     let mirror = sphere
         .iter()
         .enumerate()
-        .map(|(i, &u)| by_position.get(&key([-u[0], u[1], u[2]])).copied().unwrap_or(i as u32))
+        .map(|(i, &u)| {
+            by_position
+                .get(&key([-u[0], u[1], u[2]]))
+                .copied()
+                .unwrap_or(i as u32)
+        })
         .collect();
     ((positions, triangles), mirror)
 }
@@ -162,9 +179,20 @@ mod tests {
         for (i, &m) in mirror.iter().enumerate() {
             let (a, b) = (p[i], p[m as usize]);
             assert_eq!(mirror[m as usize] as usize, i);
-            assert!((a[0] + b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12 && (a[2] - b[2]).abs() < 1e-12);
+            assert!(
+                (a[0] + b[0]).abs() < 1e-12
+                    && (a[1] - b[1]).abs() < 1e-12
+                    && (a[2] - b[2]).abs() < 1e-12
+            );
         }
-        assert!(mirror.iter().enumerate().filter(|&(i, &m)| i != m as usize).count() > p.len() * 9 / 10);
+        assert!(
+            mirror
+                .iter()
+                .enumerate()
+                .filter(|&(i, &m)| i != m as usize)
+                .count()
+                > p.len() * 9 / 10
+        );
     }
 
     #[test]

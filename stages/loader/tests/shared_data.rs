@@ -48,7 +48,11 @@ fn every_mesh_file_loads_or_fails_cleanly() {
         let start = Instant::now();
         let result = std::panic::catch_unwind(|| load_mesh(path));
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        let name = path.strip_prefix(&dir).unwrap_or(path).display().to_string();
+        let name = path
+            .strip_prefix(&dir)
+            .unwrap_or(path)
+            .display()
+            .to_string();
         match result {
             Ok(Ok(mesh)) => println!(
                 "{name}: {} vertices, {} triangles, {} components, {ms:.1} ms",
@@ -57,7 +61,10 @@ fn every_mesh_file_loads_or_fails_cleanly() {
             Ok(Err(e)) => {
                 println!("{name}: error: {e}");
                 assert_eq!(e.path(), path.as_path(), "error must name the file: {e}");
-                assert!(e.to_string().starts_with(&path.display().to_string()), "{e}");
+                assert!(
+                    e.to_string().starts_with(&path.display().to_string()),
+                    "{e}"
+                );
             }
             Err(_) => panicked.push(name),
         }
@@ -138,7 +145,11 @@ fn readme_statistics_match() {
         }
     };
     let expected = readme_statistics(&readme);
-    assert!(expected.len() >= 40, "only {} statistics lines parsed", expected.len());
+    assert!(
+        expected.len() >= 40,
+        "only {} statistics lines parsed",
+        expected.len()
+    );
     let mut mismatches = Vec::new();
     for e in &expected {
         let path = dir.join(&e.file);
@@ -151,7 +162,9 @@ fn readme_statistics_match() {
         };
         let r = &mesh.report;
         let number = |k: &str| -> usize {
-            e.extras.get(k).map_or(0, |v| v.parse().expect("README number"))
+            e.extras
+                .get(k)
+                .map_or(0, |v| v.parse().expect("README number"))
         };
         let mut check = |what: &str, got: i64, want: i64| {
             if got != want {
@@ -161,7 +174,11 @@ fn readme_statistics_match() {
         check("V", r.input_vertices as i64, e.vertices as i64);
         check("F", r.input_faces as i64, e.faces as i64);
         check("euler", r.input.euler_characteristic, e.euler);
-        check("boundary_edges", r.input.boundary_edges as i64, number("boundary_edges") as i64);
+        check(
+            "boundary_edges",
+            r.input.boundary_edges as i64,
+            number("boundary_edges") as i64,
+        );
         check(
             "nonmanifold_edges",
             r.input.non_manifold_edges as i64,
@@ -172,11 +189,22 @@ fn readme_statistics_match() {
             r.input.duplicate_triangles as i64,
             number("duplicate_tris") as i64,
         );
-        check("isolated_verts", r.input.isolated_vertices as i64, number("isolated_verts") as i64);
-        let components = e.extras.get("components").map_or(1, |v| v.parse().expect("number"));
+        check(
+            "isolated_verts",
+            r.input.isolated_vertices as i64,
+            number("isolated_verts") as i64,
+        );
+        let components = e
+            .extras
+            .get("components")
+            .map_or(1, |v| v.parse().expect("number"));
         check("components", r.input.components as i64, components);
         if let Some(sizes) = e.extras.get("polygon_sizes") {
-            let got: Vec<String> = r.face_sizes.iter().map(|s| s.vertices.to_string()).collect();
+            let got: Vec<String> = r
+                .face_sizes
+                .iter()
+                .map(|s| s.vertices.to_string())
+                .collect();
             if got.join("/") != *sizes {
                 mismatches.push(format!("{}: polygon_sizes {got:?} vs {sizes}", e.file));
             }
@@ -195,7 +223,12 @@ fn readme_statistics_match() {
             }
         }
     }
-    assert!(mismatches.is_empty(), "{} mismatches:\n{}", mismatches.len(), mismatches.join("\n"));
+    assert!(
+        mismatches.is_empty(),
+        "{} mismatches:\n{}",
+        mismatches.len(),
+        mismatches.join("\n")
+    );
     println!("{} README statistics lines reproduced", expected.len());
 }
 
@@ -252,10 +285,17 @@ fn classic_models() {
         assert_eq!(r.dropped_components.components, 43);
         let dropped = r.degenerate_faces_dropped + r.duplicate_faces_dropped;
         println!("ogre: {dropped} triangles dropped before splitting components");
-        assert_eq!(r.component_sizes.iter().map(|c| c.triangles).sum::<usize>() + dropped, 124_008);
+        assert_eq!(
+            r.component_sizes.iter().map(|c| c.triangles).sum::<usize>() + dropped,
+            124_008
+        );
         assert_eq!(r.vertices + r.dropped_components.vertices, 62_194);
         assert_eq!(r.triangles, r.component_sizes[0].triangles);
-        assert!(r.component_sizes.windows(2).all(|w| w[0].triangles >= w[1].triangles));
+        assert!(
+            r.component_sizes
+                .windows(2)
+                .all(|w| w[0].triangles >= w[1].triangles)
+        );
         // the maps point into the file: a kept triangle's corners are its input face's
         let raw = read_mesh(&dir.join("classic/ogre.obj")).unwrap();
         for (t, tri) in ogre.triangles.iter().enumerate().step_by(97) {
@@ -276,7 +316,8 @@ fn classic_models() {
     if let Some(beast) = load_timed(&dir, "classic/beast.obj") {
         let r = &beast.report;
         assert_eq!(r.input_faces, 32_364);
-        let sizes: Vec<(usize, usize)> = r.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
+        let sizes: Vec<(usize, usize)> =
+            r.face_sizes.iter().map(|s| (s.vertices, s.faces)).collect();
         assert_eq!(sizes, vec![(3, 124), (4, 32_228), (5, 10), (6, 2)]);
         // a k-gon gives k - 2 triangles
         assert_eq!(r.input_triangles, 124 + 2 * 32_228 + 3 * 10 + 4 * 2);
