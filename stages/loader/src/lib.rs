@@ -8,6 +8,8 @@
 //! * Every decision is counted in the [`CleaningReport`]; every failure is a [`LoadError`]
 //!   that names the file and the line / element in it. No input makes this crate panic.
 
+#![warn(missing_docs)]
+
 mod clean;
 mod error;
 mod obj;
@@ -260,3 +262,75 @@ impl FaceSink {
 
 /// Largest vertex count that `u32` triangle indices can address.
 pub(crate) const MAX_VERTICES: usize = u32::MAX as usize;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extension_picks_the_format_case_insensitively() {
+        assert_eq!(
+            FileKind::from_path(Path::new("a/b.OFF")).unwrap(),
+            FileKind::Off
+        );
+        assert_eq!(
+            FileKind::from_path(Path::new("b.Ply")).unwrap(),
+            FileKind::Ply
+        );
+        assert_eq!(
+            FileKind::from_path(Path::new("b.obj")).unwrap(),
+            FileKind::Obj
+        );
+        let e = read_mesh(Path::new("dir/mesh.stl")).unwrap_err();
+        match &e {
+            LoadError::UnknownExtension { path, extension } => {
+                assert_eq!(path, Path::new("dir/mesh.stl"));
+                assert_eq!(extension, "stl");
+            }
+            other => panic!("{other}"),
+        }
+        assert!(
+            e.to_string()
+                .starts_with("dir/mesh.stl: unknown mesh extension"),
+            "{e}"
+        );
+        let e = load_mesh(Path::new("no-extension")).unwrap_err();
+        assert!(matches!(e, LoadError::UnknownExtension { .. }), "{e}");
+    }
+
+    #[test]
+    fn missing_file_is_an_io_error_naming_it() {
+        let path = Path::new("/nonexistent/diffsym/mesh.off");
+        let e = load_mesh(path).unwrap_err();
+        assert!(
+            matches!(&e, LoadError::Io { path: p, .. } if p == path),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("/nonexistent/diffsym/mesh.off: cannot read"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn load_mesh_reads_and_cleans_a_file() {
+        let dir = std::env::temp_dir().join(format!("diffsym-loader-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("square.OBJ");
+        std::fs::write(
+            &path,
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 5 5 5\nf 1 2 3 4\n",
+        )
+        .unwrap();
+        let mesh = load_mesh(&path).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(mesh.report.format, MeshFormat::Obj);
+        assert_eq!(mesh.report.source, path);
+        assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(mesh.vertex_to_input, vec![0, 1, 2, 3]);
+        assert_eq!(mesh.triangle_to_input, vec![0, 0]);
+        assert_eq!(mesh.report.unreferenced_vertices_dropped, 1);
+        assert_eq!(mesh.report.boundary_loops, 1);
+    }
+}

@@ -811,6 +811,18 @@ mod tests {
         assert_eq!(m.input_faces, 2);
     }
 
+    #[test]
+    fn integer_coordinates() {
+        let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty int x\nproperty uchar y\n\
+                    property short z\nelement face 1\nproperty list uchar uint vertex_indices\n\
+                    end_header\n-5 0 0\n1 255 0\n0 1 -7\n3 0 1 2\n";
+        let m = parse(text.as_bytes()).unwrap();
+        assert_eq!(
+            m.positions,
+            vec![[-5.0, 0.0, 0.0], [1.0, 255.0, 0.0], [0.0, 1.0, -7.0]]
+        );
+    }
+
     /// Writes a binary PLY: 4 vertices (float x y z + an ignored uchar), faces as
     /// `list <count_type> <index_type> <name>`, in the requested byte order.
     fn binary(big_endian: bool, count_type: &str, index_type: &str, name: &str) -> Vec<u8> {

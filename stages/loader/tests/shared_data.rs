@@ -280,6 +280,7 @@ fn classic_models() {
     }
     if let Some(ogre) = load_timed(&dir, "classic/ogre.obj") {
         let r = &ogre.report;
+        println!("{r}");
         assert_eq!(r.components, 44);
         assert_eq!(r.component_sizes.len(), 44);
         assert_eq!(r.dropped_components.components, 43);
@@ -303,6 +304,12 @@ fn classic_models() {
             let input = tri.map(|v| ogre.vertex_to_input[v as usize]);
             assert_eq!(raw.triangles[face], input, "triangle {t}");
         }
+    }
+    if let Some(kid) = load_timed(&dir, "shrec16/kid00.off") {
+        let r = &kid.report;
+        println!("{r}");
+        assert_eq!(r.duplicate_faces_dropped, 1);
+        assert_eq!(r.input.non_manifold_edges, 1);
     }
     if let Some(bunny) = load_timed(&dir, "classic/stanford-bunny.obj") {
         let r = &bunny.report;
