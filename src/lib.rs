@@ -8,7 +8,10 @@
 //! - [`cache`]: the Arrow IPC eigenbasis cache that sits in front of the eigensolver.
 //! - [`spectrum`]: mesh → operators → eigenbasis through the cache, the unit both the CLI
 //!   and the pipeline call.
+//! - [`runtime`]: the generic streaming runtime: stage workers on bounded channels, error
+//!   envelopes, per-stage metrics and tracing. It knows items and stages, never geometry.
 //! - `src/main.rs`: the `diffsym` command line.
 
 pub mod cache;
+pub mod runtime;
 pub mod spectrum;

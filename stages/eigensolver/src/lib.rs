@@ -160,7 +160,7 @@ pub fn solve(
             params.shift
         )));
     }
-    if params.block_size == 0 || !(params.tolerance > 0.0) {
+    if params.block_size == 0 || params.tolerance.is_nan() || params.tolerance <= 0.0 {
         return Err(EigenError::BadParams(
             "block size and tolerance must be positive".into(),
         ));
@@ -312,11 +312,11 @@ impl<'a> ShiftInvert<'a> {
 fn shifted_matrix(stiffness: &SparseMatrix, mass: &[f64], shift: f64) -> SparseMatrix {
     let mut shifted = stiffness.clone();
     let (symbolic, values) = shifted.parts_mut();
-    for j in 0..symbolic.ncols() {
+    for (j, m) in mass.iter().enumerate() {
         let range = symbolic.col_range(j);
         let rows = &symbolic.row_idx()[range.clone()];
         if let Ok(pos) = rows.binary_search(&j) {
-            values[range.start + pos] -= shift * mass[j];
+            values[range.start + pos] -= shift * m;
         }
     }
     shifted

@@ -1,0 +1,1 @@
+//! The generic stage-worker runtime (being written): stages on bounded channels.
