@@ -1,0 +1,79 @@
+//! The `diffsym` binary end to end: inspect, eigen (with operator export), demo.
+
+use std::process::Command;
+
+use diffsym_loader::shared_data_dir;
+
+fn diffsym() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_diffsym"))
+}
+
+#[test]
+fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity() {
+    let out = tempfile::tempdir().unwrap();
+    let cache = tempfile::tempdir().unwrap();
+    let status = diffsym()
+        .args(["demo", "-k", "30", "--out"])
+        .arg(out.path())
+        .arg("--cache")
+        .arg(cache.path())
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 30);
+    assert!(summary["reflection_parity_error"].as_f64().unwrap() < 1e-6);
+    assert!(out.path().join("demo-figure.off").exists());
+    // Second run: served by the cache.
+    let again = diffsym().args(["demo", "-k", "30", "--out"]).arg(out.path()).arg("--cache").arg(cache.path()).output().unwrap();
+    assert!(again.status.success());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["cache"], "hit");
+}
+
+#[test]
+fn eigen_prints_json_and_exports_matrix_market_operators() {
+    let Some(data) = shared_data_dir() else {
+        eprintln!("skipping: no shared data folder (set DIFFSYM_DATA)");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .args(["eigen", "-k", "20", "--no-cache", "--json", "--export-operators"])
+        .arg(dir.path())
+        .arg(data.join("classic/bunny.off"))
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let values: Vec<f64> = serde_json::from_value(json["eigenvalues"].clone()).unwrap();
+    assert_eq!(values.len(), 20);
+    assert!(values[0].abs() < 1e-8 && values[1] > 0.0);
+    let residuals: Vec<f64> = serde_json::from_value(json["residuals"].clone()).unwrap();
+    assert!(residuals.iter().all(|&r| r <= 1e-8));
+    let stiffness = std::fs::read_to_string(dir.path().join("bunny.L.mtx")).unwrap();
+    assert!(stiffness.starts_with("%%MatrixMarket matrix coordinate real symmetric\n3485 3485 "));
+    let mass = std::fs::read_to_string(dir.path().join("bunny.A.mtx")).unwrap();
+    assert_eq!(mass.lines().count(), 2 + 3485);
+}
+
+#[test]
+fn inspect_reports_and_a_bad_path_fails_cleanly() {
+    let Some(data) = shared_data_dir() else {
+        eprintln!("skipping: no shared data folder (set DIFFSYM_DATA)");
+        return;
+    };
+    let output = diffsym().args(["inspect", "--json"]).arg(data.join("classic/ogre.obj")).output().unwrap();
+    assert!(output.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(json.as_array().unwrap().len(), 1);
+    let missing = diffsym().args(["inspect"]).arg(data.join("classic/ogre.obj")).arg("/nonexistent/mesh.off").output().unwrap();
+    assert!(!missing.status.success(), "a missing file makes the exit code non-zero");
+    let stderr = String::from_utf8_lossy(&missing.stderr);
+    assert!(stderr.contains("/nonexistent/mesh.off"), "the error names the file: {stderr}");
+    assert!(!stderr.contains("panicked"));
+    let stdout = String::from_utf8_lossy(&missing.stdout);
+    assert!(stdout.contains("ogre.obj"), "the good file is still reported");
+}
