@@ -611,7 +611,11 @@ fn topology(nv: usize, tris: &[[u32; 3]], edges: &EdgeTable, orientability: bool
         .count();
     let boundary_loops = boundary_edges + boundary_components - boundary_vertices;
 
+    // A consistent orientation proves orientability; otherwise look for one.
     let orientable = (orientability && non_manifold_edges == 0).then(|| {
+        if consistently_oriented {
+            return true;
+        }
         let mut parity = ParityUnionFind::new(tris.len());
         (0..edges.len()).all(|e| match edges.incident(e) {
             &[h1, h2] => {

@@ -48,16 +48,18 @@ impl<'a> Iterator for Lines<'a> {
         if rest.is_empty() {
             return None;
         }
-        let (raw, advance) = match rest.iter().position(|&b| b == b'\n') {
-            Some(end) => (&rest[..end], end + 1),
+        // The first '#' or newline ends the text; a '#' then runs to the newline.
+        let (text, advance) = match memchr::memchr2(b'\n', b'#', rest) {
+            Some(end) if rest[end] == b'\n' => (&rest[..end], end + 1),
+            Some(hash) => {
+                let advance =
+                    memchr::memchr(b'\n', &rest[hash..]).map_or(rest.len(), |n| hash + n + 1);
+                (&rest[..hash], advance)
+            }
             None => (rest, rest.len()),
         };
         self.pos += advance;
         self.line += 1;
-        let text = match raw.iter().position(|&b| b == b'#') {
-            Some(hash) => &raw[..hash],
-            None => raw,
-        };
         Some((self.line, text))
     }
 }

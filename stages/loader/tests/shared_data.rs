@@ -232,7 +232,7 @@ fn readme_statistics_match() {
     println!("{} README statistics lines reproduced", expected.len());
 }
 
-/// Loads `file`, printing the best of three read and clean times (the machine is shared,
+/// Loads `file`, printing the best of five read and clean times (the machine is shared,
 /// so single runs are noisy; nothing is asserted about time).
 fn load_timed(dir: &Path, file: &str) -> Option<Mesh> {
     let path = dir.join(file);
@@ -242,7 +242,7 @@ fn load_timed(dir: &Path, file: &str) -> Option<Mesh> {
     }
     let (mut best_read, mut best_clean) = (f64::INFINITY, f64::INFINITY);
     let mut mesh = None;
-    for _ in 0..3 {
+    for _ in 0..5 {
         let start = Instant::now();
         let raw = read_mesh(&path).unwrap_or_else(|e| panic!("{e}"));
         let read = start.elapsed().as_secs_f64() * 1e3;
@@ -253,7 +253,7 @@ fn load_timed(dir: &Path, file: &str) -> Option<Mesh> {
         best_clean = best_clean.min(cleaned);
     }
     println!(
-        "timing {file}: read {best_read:.1} ms + clean {best_clean:.1} ms = {:.1} ms (best of 3)",
+        "timing {file}: read {best_read:.1} ms + clean {best_clean:.1} ms = {:.1} ms (best of 5)",
         best_read + best_clean
     );
     mesh
