@@ -35,7 +35,8 @@ pub struct EigenParams {
     pub shift: f64,
     /// Convergence threshold on the Ritz residual of C relative to the Ritz value.
     pub tolerance: f64,
-    /// Vectors per Krylov block.
+    /// Vectors per Krylov block; 0 picks from `count`: 4 up to 128 pairs, 8 above (measured:
+    /// wider blocks cost more solves, narrower ones more passes over a long basis).
     pub block_size: usize,
     /// Most restarts before the solve is declared non-convergent.
     pub max_restarts: usize,
@@ -53,7 +54,7 @@ impl Default for EigenParams {
             count: 100,
             shift: -0.01,
             tolerance: 1e-10,
-            block_size: 4,
+            block_size: 0,
             max_restarts: 200,
             max_residual: 1e-8,
             max_orthonormality_error: 1e-10,
@@ -160,13 +161,11 @@ pub fn solve(
             params.shift
         )));
     }
-    if params.block_size == 0 || params.tolerance.is_nan() || params.tolerance <= 0.0 {
-        return Err(EigenError::BadParams(
-            "block size and tolerance must be positive".into(),
-        ));
+    if params.tolerance.is_nan() || params.tolerance <= 0.0 {
+        return Err(EigenError::BadParams("tolerance must be positive".into()));
     }
     let sqrt_mass: Vec<f64> = operators.mass.iter().map(|m| m.sqrt()).collect();
-    let dense = n <= DENSE_LIMIT.max(2 * params.count + 2 * params.block_size) && n <= 4000;
+    let dense = n <= DENSE_LIMIT.max(2 * params.count + 16) && n <= 4000;
     let (pairs, mut stats) = if dense {
         let y = dense_standard_form(operators, &sqrt_mass, params.count);
         (
@@ -331,7 +330,13 @@ fn krylov_schur(
 ) -> Result<(Pairs, SolveStats), EigenError> {
     let n = operators.len();
     let k = params.count;
-    let b = params.block_size.min(n / 4).max(1);
+    let b = match params.block_size {
+        0 if k <= 128 => 4,
+        0 => 8,
+        b => b,
+    }
+    .min(n / 4)
+    .max(1);
     let factor_start = Instant::now();
     let mut op = ShiftInvert::new(operators, sqrt_mass, params.shift, b, par)?;
     let mut stats = SolveStats {
