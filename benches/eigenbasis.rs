@@ -21,7 +21,11 @@ fn meshes() -> Vec<(String, PathBuf)> {
     MESHES
         .iter()
         .map(|m| {
-            let name = PathBuf::from(m).file_stem().unwrap().to_string_lossy().into_owned();
+            let name = PathBuf::from(m)
+                .file_stem()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned();
             (name, data.join(m))
         })
         .collect()
@@ -34,14 +38,22 @@ fn bench(c: &mut Criterion) {
         c.benchmark_group("load")
             .sample_size(10)
             .bench_function(&name, |b| b.iter(|| load_mesh(&path).unwrap()));
-        c.benchmark_group("laplacian").sample_size(10).bench_function(&name, |b| {
-            b.iter(|| diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap())
-        });
+        c.benchmark_group("laplacian")
+            .sample_size(10)
+            .bench_function(&name, |b| {
+                b.iter(|| diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap())
+            });
         let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
         let mut group = c.benchmark_group("eigensolve");
-        group.sample_size(10).warm_up_time(Duration::from_millis(1)).measurement_time(Duration::from_secs(1));
+        group
+            .sample_size(10)
+            .warm_up_time(Duration::from_millis(1))
+            .measurement_time(Duration::from_secs(1));
         for k in [50, 100, 200] {
-            let params = EigenParams { count: k, ..Default::default() };
+            let params = EigenParams {
+                count: k,
+                ..Default::default()
+            };
             group.bench_with_input(BenchmarkId::new(&name, k), &params, |b, params| {
                 b.iter(|| diffsym_eigensolver::solve(&operators, params, par).unwrap())
             });

@@ -19,14 +19,24 @@ fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity(
         .arg(cache.path())
         .output()
         .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 30);
     assert!(summary["reflection_parity_error"].as_f64().unwrap() < 1e-6);
     assert!(out.path().join("demo-figure.off").exists());
     // Second run: served by the cache.
-    let again = diffsym().args(["demo", "-k", "30", "--out"]).arg(out.path()).arg("--cache").arg(cache.path()).output().unwrap();
+    let again = diffsym()
+        .args(["demo", "-k", "30", "--out"])
+        .arg(out.path())
+        .arg("--cache")
+        .arg(cache.path())
+        .output()
+        .unwrap();
     assert!(again.status.success());
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
@@ -41,12 +51,23 @@ fn eigen_prints_json_and_exports_matrix_market_operators() {
     };
     let dir = tempfile::tempdir().unwrap();
     let output = diffsym()
-        .args(["eigen", "-k", "20", "--no-cache", "--json", "--export-operators"])
+        .args([
+            "eigen",
+            "-k",
+            "20",
+            "--no-cache",
+            "--json",
+            "--export-operators",
+        ])
         .arg(dir.path())
         .arg(data.join("classic/bunny.off"))
         .output()
         .unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let values: Vec<f64> = serde_json::from_value(json["eigenvalues"].clone()).unwrap();
     assert_eq!(values.len(), 20);
@@ -65,15 +86,33 @@ fn inspect_reports_and_a_bad_path_fails_cleanly() {
         eprintln!("skipping: no shared data folder (set DIFFSYM_DATA)");
         return;
     };
-    let output = diffsym().args(["inspect", "--json"]).arg(data.join("classic/ogre.obj")).output().unwrap();
+    let output = diffsym()
+        .args(["inspect", "--json"])
+        .arg(data.join("classic/ogre.obj"))
+        .output()
+        .unwrap();
     assert!(output.status.success());
     let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(json.as_array().unwrap().len(), 1);
-    let missing = diffsym().args(["inspect"]).arg(data.join("classic/ogre.obj")).arg("/nonexistent/mesh.off").output().unwrap();
-    assert!(!missing.status.success(), "a missing file makes the exit code non-zero");
+    let missing = diffsym()
+        .args(["inspect"])
+        .arg(data.join("classic/ogre.obj"))
+        .arg("/nonexistent/mesh.off")
+        .output()
+        .unwrap();
+    assert!(
+        !missing.status.success(),
+        "a missing file makes the exit code non-zero"
+    );
     let stderr = String::from_utf8_lossy(&missing.stderr);
-    assert!(stderr.contains("/nonexistent/mesh.off"), "the error names the file: {stderr}");
+    assert!(
+        stderr.contains("/nonexistent/mesh.off"),
+        "the error names the file: {stderr}"
+    );
     assert!(!stderr.contains("panicked"));
     let stdout = String::from_utf8_lossy(&missing.stdout);
-    assert!(stdout.contains("ogre.obj"), "the good file is still reported");
+    assert!(
+        stdout.contains("ogre.obj"),
+        "the good file is still reported"
+    );
 }

@@ -23,11 +23,17 @@ fn figure() -> Mesh {
 }
 
 fn params() -> EigenParams {
-    EigenParams { count: 20, ..Default::default() }
+    EigenParams {
+        count: 20,
+        ..Default::default()
+    }
 }
 
 fn only_cache_file(dir: &Path) -> std::path::PathBuf {
-    let files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     assert_eq!(files.len(), 1, "{files:?}");
     files[0].clone()
 }
@@ -45,9 +51,15 @@ fn second_computation_is_a_hit_with_identical_values() {
     assert_eq!(first.basis.vectors, second.basis.vectors);
     assert_eq!(first.basis.residuals, second.basis.residuals);
     // A parameter that changes the result changes the key.
-    let other = EigenParams { count: 21, ..params() };
+    let other = EigenParams {
+        count: 21,
+        ..params()
+    };
     assert_ne!(cache_key(&mesh, &params()), cache_key(&mesh, &other));
-    assert!(matches!(cache.load(&cache_key(&mesh, &other), &mesh), Lookup::Miss));
+    assert!(matches!(
+        cache.load(&cache_key(&mesh, &other), &mesh),
+        Lookup::Miss
+    ));
     // So does the mesh.
     let mut moved = mesh.clone();
     moved.positions[0][0] += 1e-9;
@@ -87,7 +99,10 @@ fn flipped_value_bit_is_detected_by_the_checksum() {
         let at = b.len() / 2;
         b[at] ^= 0x10;
     });
-    assert!(reason.contains("checksum") || reason.contains("corrupt"), "{reason}");
+    assert!(
+        reason.contains("checksum") || reason.contains("corrupt"),
+        "{reason}"
+    );
 }
 
 #[test]
@@ -122,7 +137,15 @@ fn concurrent_writers_never_expose_a_partial_file() {
             scope.spawn(|| {
                 let cache = EigenbasisCache::new(dir.path());
                 for _ in 0..20 {
-                    cache.store(&key, &mesh, &spectrum.operators.mass, &params(), &spectrum.basis).unwrap();
+                    cache
+                        .store(
+                            &key,
+                            &mesh,
+                            &spectrum.operators.mass,
+                            &params(),
+                            &spectrum.basis,
+                        )
+                        .unwrap();
                 }
             });
         }
@@ -142,5 +165,8 @@ fn concurrent_writers_never_expose_a_partial_file() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .filter(|name| name.ends_with(".tmp"))
         .collect();
-    assert!(leftovers.is_empty(), "temporary files left behind: {leftovers:?}");
+    assert!(
+        leftovers.is_empty(),
+        "temporary files left behind: {leftovers:?}"
+    );
 }
