@@ -62,41 +62,39 @@ pub fn compute_spectrum(
     let start = Instant::now();
     let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles)?;
     let laplacian_seconds = start.elapsed().as_secs_f64();
+    let mut spectrum = eigenbasis_through_cache(mesh, operators, params, cache, par)?;
+    spectrum.laplacian_seconds = laplacian_seconds;
+    Ok(spectrum)
+}
+
+/// The eigenbasis of `mesh` from its `operators`: read from `cache` when it holds a valid one,
+/// else solved (and stored when a cache is given). `laplacian_seconds` is left at 0.
+pub fn eigenbasis_through_cache(
+    mesh: &Mesh,
+    operators: Operators,
+    params: &EigenParams,
+    cache: Option<&EigenbasisCache>,
+    par: Par,
+) -> Result<Spectrum, SpectrumError> {
     let start = Instant::now();
+    let done = |operators, basis, cache: CacheOutcome, start: Instant| Spectrum {
+        operators,
+        basis,
+        cache,
+        laplacian_seconds: 0.0,
+        eigen_seconds: start.elapsed().as_secs_f64(),
+    };
     let Some(cache) = cache else {
         let basis = diffsym_eigensolver::solve(&operators, params, par)?;
-        let eigen_seconds = start.elapsed().as_secs_f64();
-        return Ok(Spectrum {
-            operators,
-            basis,
-            cache: CacheOutcome::Disabled,
-            laplacian_seconds,
-            eigen_seconds,
-        });
+        return Ok(done(operators, basis, CacheOutcome::Disabled, start));
     };
     let key = cache_key(mesh, params);
     let outcome = match cache.load(&key, mesh) {
-        Lookup::Hit(basis) => {
-            let eigen_seconds = start.elapsed().as_secs_f64();
-            return Ok(Spectrum {
-                operators,
-                basis: *basis,
-                cache: CacheOutcome::Hit,
-                laplacian_seconds,
-                eigen_seconds,
-            });
-        }
+        Lookup::Hit(basis) => return Ok(done(operators, *basis, CacheOutcome::Hit, start)),
         Lookup::Miss => CacheOutcome::Miss,
         Lookup::Corrupt(reason) => CacheOutcome::Recomputed { reason },
     };
     let basis = diffsym_eigensolver::solve(&operators, params, par)?;
     cache.store(&key, mesh, &operators.mass, params, &basis)?;
-    let eigen_seconds = start.elapsed().as_secs_f64();
-    Ok(Spectrum {
-        operators,
-        basis,
-        cache: outcome,
-        laplacian_seconds,
-        eigen_seconds,
-    })
+    Ok(done(operators, basis, outcome, start))
 }
