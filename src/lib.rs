@@ -5,6 +5,7 @@
 //! - `stages/loader` (`diffsym_loader`): PLY/OBJ/OFF reading, cleaning and its report.
 //! - `stages/laplacian` (`diffsym_laplacian`): cotangent stiffness and mixed-Voronoi mass.
 //! - `stages/eigensolver` (`diffsym_eigensolver`): shift-invert block Krylov-Schur eigenpairs.
+//! - [`inputs`]: finding the meshes of a run (files, folder walks, stdin) and their ids.
 //! - [`cache`]: the Arrow IPC eigenbasis cache that sits in front of the eigensolver.
 //! - [`spectrum`]: mesh → operators → eigenbasis through the cache, the unit both the CLI
 //!   and the pipeline call.
@@ -13,5 +14,6 @@
 //! - `src/main.rs`: the `diffsym` command line.
 
 pub mod cache;
+pub mod inputs;
 pub mod runtime;
 pub mod spectrum;
