@@ -614,7 +614,7 @@ impl RunReport {
             "max ms",
             "depth",
         ];
-        let ms = |s: f64| format!("{:.2}", s * 1e3);
+        let ms = |s: f64| format!("{:.3}", s * 1e3);
         let mut rows: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
         for s in &self.stages {
             let mark = if self.bottleneck.as_deref() == Some(s.name.as_str()) {
