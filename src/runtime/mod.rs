@@ -19,7 +19,8 @@
 //!     .wait();
 //! assert_eq!(total, 90);
 //! assert_eq!(report.done, 10);
-//! println!("{report}");
+//! // The text table names every row, the bottleneck marked with `*`.
+//! assert!(report.to_string().contains("describe"));
 //! ```
 //!
 //! Guarantees: every item the source emits reaches the sink exactly once, healthy or as a
