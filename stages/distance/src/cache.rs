@@ -1,0 +1,237 @@
+//! [`DistanceCache`]: the distance stage's one front for both metrics.
+//!
+//! A row is the distance from one source vertex to every vertex. Rows are computed on
+//! demand (diffusion: n short dot products; geodesic: one heat-method solve, batched when
+//! several are asked for at once) and memoised, oldest evicted first, within a byte budget.
+//! Vertex-pair distances go straight to the embedding for the diffusion metric and through
+//! a memoised row for the geodesic one.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
+
+use crate::{DiffusionEmbedding, HeatGeodesic, MetricKind};
+
+/// Memory bound of the memoised rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CacheParams {
+    /// Bytes the memoised rows may take together (at least one row is always kept).
+    pub memory_bytes: usize,
+}
+
+impl Default for CacheParams {
+    fn default() -> Self {
+        Self {
+            memory_bytes: 256 << 20,
+        }
+    }
+}
+
+/// Counters of a cache's life.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CacheStats {
+    /// Rows served from memory.
+    pub hits: usize,
+    /// Rows computed.
+    pub misses: usize,
+    /// Rows dropped to stay within the budget.
+    pub evictions: usize,
+    /// Vertex-pair distances answered.
+    pub pair_queries: usize,
+}
+
+/// The metric behind a cache.
+#[derive(Debug)]
+enum Backend {
+    Diffusion(DiffusionEmbedding),
+    Geodesic(Box<HeatGeodesic>),
+}
+
+/// Distances of one mesh in one metric, rows memoised within a memory bound.
+#[derive(Debug)]
+pub struct DistanceCache {
+    backend: Backend,
+    rows: HashMap<u32, Arc<[f64]>>,
+    order: VecDeque<u32>,
+    capacity_rows: usize,
+    stats: CacheStats,
+}
+
+impl DistanceCache {
+    /// A cache over the diffusion metric (eq. 4).
+    pub fn diffusion(embedding: DiffusionEmbedding, params: &CacheParams) -> Self {
+        let n = embedding.len();
+        Self::with_backend(Backend::Diffusion(embedding), n, params)
+    }
+
+    /// A cache over heat-method geodesic distances.
+    pub fn geodesic(geodesic: HeatGeodesic, params: &CacheParams) -> Self {
+        let n = geodesic.len();
+        Self::with_backend(Backend::Geodesic(Box::new(geodesic)), n, params)
+    }
+
+    fn with_backend(backend: Backend, n: usize, params: &CacheParams) -> Self {
+        let row_bytes = (n * std::mem::size_of::<f64>()).max(1);
+        Self {
+            backend,
+            rows: HashMap::new(),
+            order: VecDeque::new(),
+            capacity_rows: (params.memory_bytes / row_bytes).max(1),
+            stats: CacheStats::default(),
+        }
+    }
+
+    /// Which metric this is.
+    pub fn kind(&self) -> MetricKind {
+        match self.backend {
+            Backend::Diffusion(_) => MetricKind::Diffusion,
+            Backend::Geodesic(_) => MetricKind::Geodesic,
+        }
+    }
+
+    /// Number of vertices.
+    pub fn len(&self) -> usize {
+        match &self.backend {
+            Backend::Diffusion(e) => e.len(),
+            Backend::Geodesic(g) => g.len(),
+        }
+    }
+
+    /// True when the mesh has no vertices.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The diffusion embedding, when this is the diffusion metric.
+    pub fn embedding(&self) -> Option<&DiffusionEmbedding> {
+        match &self.backend {
+            Backend::Diffusion(e) => Some(e),
+            Backend::Geodesic(_) => None,
+        }
+    }
+
+    /// True when [`DistanceCache::distance`] is cheap without rows (the diffusion metric),
+    /// so algorithms may query pairs freely instead of asking for rows.
+    pub fn has_direct_pairs(&self) -> bool {
+        matches!(self.backend, Backend::Diffusion(_))
+    }
+
+    /// How many rows the memory bound holds.
+    pub fn capacity_rows(&self) -> usize {
+        self.capacity_rows
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> CacheStats {
+        self.stats
+    }
+
+    /// Distance between two vertices. Diffusion: direct; geodesic: from a memoised row of
+    /// either vertex, else the row of `a` is computed and kept.
+    pub fn distance(&mut self, a: u32, b: u32) -> f64 {
+        self.stats.pair_queries += 1;
+        if let Backend::Diffusion(e) = &self.backend {
+            return e.distance(a, b);
+        }
+        if let Some(row) = self.rows.get(&a) {
+            return row[b as usize];
+        }
+        if let Some(row) = self.rows.get(&b) {
+            return row[a as usize];
+        }
+        self.row(a)[b as usize]
+    }
+
+    /// Distances from `source` to every vertex, memoised.
+    pub fn row(&mut self, source: u32) -> Arc<[f64]> {
+        self.rows(&[source]).pop().expect("one row per source")
+    }
+
+    /// Rows of several sources, in order; the missing ones are computed together (one block
+    /// of heat-method solves for the geodesic metric).
+    pub fn rows(&mut self, sources: &[u32]) -> Vec<Arc<[f64]>> {
+        let mut missing: Vec<u32> = sources
+            .iter()
+            .copied()
+            .filter(|s| !self.rows.contains_key(s))
+            .collect();
+        missing.sort_unstable();
+        missing.dedup();
+        self.stats.hits += sources.len() - missing.len();
+        self.stats.misses += missing.len();
+        let computed: Vec<Arc<[f64]>> = match &self.backend {
+            Backend::Diffusion(e) => missing
+                .iter()
+                .map(|&s| {
+                    let mut row = vec![0.0; e.len()];
+                    e.row(s, &mut row);
+                    Arc::from(row)
+                })
+                .collect(),
+            Backend::Geodesic(g) => g.distances(&missing).into_iter().map(Arc::from).collect(),
+        };
+        let mut fresh: HashMap<u32, Arc<[f64]>> = missing.iter().copied().zip(computed).collect();
+        let out: Vec<Arc<[f64]>> = sources
+            .iter()
+            .map(|s| {
+                self.rows
+                    .get(s)
+                    .or_else(|| fresh.get(s))
+                    .cloned()
+                    .expect("every source has a row")
+            })
+            .collect();
+        for s in missing {
+            let row = fresh.remove(&s).expect("computed");
+            self.insert(s, row);
+        }
+        out
+    }
+
+    fn insert(&mut self, source: u32, row: Arc<[f64]>) {
+        while self.rows.len() >= self.capacity_rows {
+            let Some(oldest) = self.order.pop_front() else {
+                break;
+            };
+            self.rows.remove(&oldest);
+            self.stats.evictions += 1;
+        }
+        self.rows.insert(source, row);
+        self.order.push_back(source);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DiffusionParams;
+    use faer::Mat;
+
+    fn cache(memory_bytes: usize) -> DistanceCache {
+        let values = [0.0, 1.0, 2.0];
+        let vectors = Mat::from_fn(5, 3, |i, j| if j == 0 { 1.0 } else { (i * j) as f64 });
+        let e = DiffusionEmbedding::from_parts(
+            &values,
+            vectors.as_ref(),
+            &DiffusionParams { times: vec![0.1] },
+        )
+        .unwrap();
+        DistanceCache::diffusion(e, &CacheParams { memory_bytes })
+    }
+
+    #[test]
+    fn rows_are_memoised_within_the_bound() {
+        let mut c = cache(2 * 5 * 8);
+        assert_eq!(c.capacity_rows(), 2);
+        let r0 = c.row(0);
+        assert_eq!(r0[0], 0.0);
+        assert!((r0[3] - c.distance(0, 3)).abs() < 1e-15);
+        c.row(0);
+        assert_eq!(c.stats().hits, 1);
+        c.rows(&[1, 2, 1]);
+        let s = c.stats();
+        assert_eq!((s.misses, s.evictions), (3, 1));
+        // Row 0 was the oldest and is gone; asking again recomputes it.
+        c.row(0);
+        assert_eq!(c.stats().misses, 4);
+    }
+}

@@ -1,0 +1,442 @@
+//! Surface geodesic distance by the heat method (Crane, Weischedel & Wardetzky 2013), the
+//! alternative metric of DESIGN.md §1, on the cotangent operators of the Laplacian stage.
+//!
+//! Per source s: (1) heat flow u = (A + tL)⁻¹ δ_s; (2) per triangle the unit field
+//! X = −∇u/|∇u|; (3) its integrated divergence per vertex; (4) the Poisson problem L φ = −∇·X;
+//! (5) φ shifted by a constant. The heat method leaves a smoothed cone at the source, whose
+//! tip sits about h/5 low (measured on a 10k icosphere); pinning φ(s) = 0 then puts nearby
+//! vertices below their straight-line distance. The constant is instead fitted on the
+//! source's one-ring, whose geodesic distances are known exactly (the edge lengths): the
+//! smallest shift that puts no one-ring vertex below its edge length; then φ(s) = 0 and the
+//! one-ring's edge lengths are set exactly. Both matrices are factorised once (sparse Cholesky), so
+//! a source costs four triangular solves and two passes over the triangles, and sources are
+//! solved in blocks.
+//!
+//! t = 10 h² (h the mean edge length), not the paper's h²: DESIGN.md §3 measured the plain
+//! t = h² 23 % off on TOSCA cat0 and 78 % on michael1, where ~8 % of the edges are not
+//! Delaunay; 10 h² brings both to ~1.5 %.
+
+use diffsym_laplacian::{Operators, SparseMatrix};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::Triplet;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky,
+};
+use faer::{Conj, Mat, MatMut, Par, Side};
+
+use crate::DistanceError;
+
+/// Parameters of the heat method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeatParams {
+    /// Heat time as a multiple of h² (h: mean edge length of the unit-area mesh).
+    pub time_factor: f64,
+    /// Sources solved together in one block of right-hand sides.
+    pub block_size: usize,
+    /// Raise every distance to at least the straight-line distance, a bound every surface
+    /// geodesic obeys. The heat method's ~1-2 % error otherwise puts vertices of nearly flat
+    /// regions below it (measured on TOSCA cat0: 0.7 % of the vertices, by up to 7 %).
+    pub clamp_to_chord: bool,
+}
+
+impl Default for HeatParams {
+    fn default() -> Self {
+        Self {
+            time_factor: 10.0,
+            block_size: 32,
+            clamp_to_chord: true,
+        }
+    }
+}
+
+/// A sparse Cholesky factor and what solving with it needs.
+#[derive(Debug)]
+struct Factor {
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+}
+
+impl Factor {
+    fn new(matrix: &SparseMatrix, par: Par) -> Result<Self, DistanceError> {
+        let fail = |e: String| DistanceError::Factorization(e);
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| fail(format!("{e:?}")))?;
+        let mut values = vec![0.0; symbolic.len_val()];
+        let mut buffer = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|e| fail(format!("{e:?}")))?;
+        symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut values,
+                matrix.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                par,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            )
+            .map_err(|e| fail(format!("{e:?}")))?;
+        Ok(Self { symbolic, values })
+    }
+
+    fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
+        let mut scratch = MemBuffer::new(
+            self.symbolic
+                .solve_in_place_scratch::<f64>(rhs.ncols(), Par::Seq),
+        );
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            rhs,
+            Par::Seq,
+            MemStack::new(&mut scratch),
+        );
+    }
+}
+
+/// Per triangle: the data the gradient and divergence steps reuse for every source.
+#[derive(Debug, Clone, Copy)]
+struct TriangleFrame {
+    corners: [usize; 3],
+    /// Edge vectors opposite each corner, e_c = p_{c+2} − p_{c+1}, rotated in-plane by 90°
+    /// and divided by twice the area: ∇u = Σ_c u_c · grad[c].
+    grad: [[f64; 3]; 3],
+    /// Cotangent of the angle at each corner.
+    cot: [f64; 3],
+    /// Edge vectors p_{c+1} − p_c (unit-area coordinates).
+    edges: [[f64; 3]; 3],
+}
+
+/// Heat-method geodesic distances on one unit-area mesh, both factorisations done.
+#[derive(Debug)]
+pub struct HeatGeodesic {
+    heat: Factor,
+    poisson: Factor,
+    frames: Vec<TriangleFrame>,
+    mass: Vec<f64>,
+    /// One-ring of every vertex with the edge lengths: `ring_start[v]..ring_start[v+1]`
+    /// indexes `ring`.
+    ring_start: Vec<usize>,
+    ring: Vec<(u32, f64)>,
+    /// Unit-area positions, when distances are clamped to chords.
+    chord_positions: Option<Vec<[f64; 3]>>,
+    /// Heat time used (unit-area units).
+    time: f64,
+    mean_edge: f64,
+    block_size: usize,
+}
+
+impl HeatGeodesic {
+    /// Prepares the heat method for a mesh: positions in input units (scaled here by
+    /// 1/√input_area like the operators), the same triangles, and the mesh's operators.
+    pub fn new(
+        positions: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        operators: &Operators,
+        params: &HeatParams,
+        par: Par,
+    ) -> Result<Self, DistanceError> {
+        let n = operators.len();
+        if positions.len() != n || triangles.is_empty() {
+            return Err(DistanceError::BadParams(format!(
+                "{} positions and {} triangles for operators of {n} vertices",
+                positions.len(),
+                triangles.len()
+            )));
+        }
+        if !(params.time_factor > 0.0 && params.time_factor.is_finite()) || params.block_size == 0 {
+            return Err(DistanceError::BadParams(format!("{params:?}")));
+        }
+        let scale = 1.0 / operators.input_area.sqrt();
+        let p = |v: u32| positions[v as usize].map(|x| x * scale);
+        let mut edge_sum = 0.0;
+        let frames: Vec<TriangleFrame> = triangles
+            .iter()
+            .map(|tri| {
+                let q = tri.map(p);
+                let edges = [sub(q[1], q[0]), sub(q[2], q[1]), sub(q[0], q[2])];
+                let normal = cross(edges[0], sub(q[2], q[0]));
+                let twice_area = norm(normal);
+                let unit = normal.map(|x| x / twice_area);
+                let mut grad = [[0.0; 3]; 3];
+                let mut cot = [0.0; 3];
+                for c in 0..3 {
+                    // Edge opposite corner c runs from corner c+1 to c+2.
+                    let opposite = edges[(c + 1) % 3];
+                    grad[c] = cross(unit, opposite).map(|x| x / twice_area);
+                    let u = sub(q[(c + 1) % 3], q[c]);
+                    let v = sub(q[(c + 2) % 3], q[c]);
+                    cot[c] = dot(u, v) / twice_area;
+                }
+                edge_sum += norm(edges[0]) + norm(edges[1]) + norm(edges[2]);
+                TriangleFrame {
+                    corners: tri.map(|v| v as usize),
+                    grad,
+                    cot,
+                    edges,
+                }
+            })
+            .collect();
+        let (ring_start, ring) = one_rings(n, triangles, |a, b| norm(sub(p(a), p(b))));
+        // Interior edges are counted twice, boundary edges once: close enough for a length scale.
+        let mean_edge = edge_sum / (3 * triangles.len()) as f64;
+        let time = params.time_factor * mean_edge * mean_edge;
+        let heat = Factor::new(
+            &combine(&operators.stiffness, &operators.mass, time, 1.0)?,
+            par,
+        )?;
+        // L is singular (constants); a tiny mass shift makes it definite without moving φ
+        // beyond the constant that step (5) removes.
+        let poisson = Factor::new(
+            &combine(&operators.stiffness, &operators.mass, 1.0, 1e-9)?,
+            par,
+        )?;
+        tracing::debug!(
+            vertices = n,
+            mean_edge,
+            time,
+            "heat-method geodesic prepared"
+        );
+        Ok(Self {
+            heat,
+            poisson,
+            frames,
+            mass: operators.mass.clone(),
+            ring_start,
+            ring,
+            chord_positions: params
+                .clamp_to_chord
+                .then(|| positions.iter().map(|q| q.map(|x| x * scale)).collect()),
+            time,
+            mean_edge,
+            block_size: params.block_size,
+        })
+    }
+
+    /// Number of vertices.
+    pub fn len(&self) -> usize {
+        self.mass.len()
+    }
+
+    /// True when there are no vertices.
+    pub fn is_empty(&self) -> bool {
+        self.mass.is_empty()
+    }
+
+    /// Heat time t actually used (unit-area units).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Mean edge length h of the unit-area mesh.
+    pub fn mean_edge(&self) -> f64 {
+        self.mean_edge
+    }
+
+    /// Geodesic distances (unit-area units) from each source to every vertex: one vector of
+    /// length n per source, in order.
+    pub fn distances(&self, sources: &[u32]) -> Vec<Vec<f64>> {
+        let mut rows = Vec::with_capacity(sources.len());
+        for block in sources.chunks(self.block_size) {
+            rows.extend(self.block(block));
+        }
+        rows
+    }
+
+    fn block(&self, sources: &[u32]) -> Vec<Vec<f64>> {
+        let n = self.len();
+        let b = sources.len();
+        let mut u = Mat::<f64>::zeros(n, b);
+        for (j, &s) in sources.iter().enumerate() {
+            u[(s as usize, j)] = 1.0;
+        }
+        self.heat.solve_in_place(u.as_mut());
+        let mut divergence = Mat::<f64>::zeros(n, b);
+        for j in 0..b {
+            let col = u.col_as_slice(j);
+            let div = divergence.col_as_slice_mut(j);
+            for f in &self.frames {
+                let [a, bb, c] = f.corners;
+                let values = [col[a], col[bb], col[c]];
+                let mut g = [0.0; 3];
+                for (value, grad) in values.iter().zip(&f.grad) {
+                    for (x, y) in g.iter_mut().zip(grad) {
+                        *x += value * y;
+                    }
+                }
+                let len = norm(g);
+                if len == 0.0 || !len.is_finite() {
+                    continue;
+                }
+                let x = g.map(|v| -v / len);
+                // Integrated divergence at corner c: ½ (cot θ₁ (e₁·X) + cot θ₂ (e₂·X)), the
+                // edges from c and the cotangents of the angles facing them.
+                for k in 0..3 {
+                    let to_next = f.edges[k];
+                    let to_prev = f.edges[(k + 2) % 3].map(|v| -v);
+                    let value = 0.5
+                        * (f.cot[(k + 2) % 3] * dot(to_next, x)
+                            + f.cot[(k + 1) % 3] * dot(to_prev, x));
+                    div[f.corners[k]] += value;
+                }
+            }
+            // Remove the constant part (open meshes leak flux through the boundary) and flip
+            // to L's sign convention: L φ = −∇·X.
+            let total: f64 = div.iter().sum();
+            for (d, m) in div.iter_mut().zip(&self.mass) {
+                *d = -(*d - total * m);
+            }
+        }
+        self.poisson.solve_in_place(divergence.as_mut());
+        sources
+            .iter()
+            .enumerate()
+            .map(|(j, &s)| {
+                let col = divergence.col_as_slice(j);
+                let s = s as usize;
+                let ring = &self.ring[self.ring_start[s]..self.ring_start[s + 1]];
+                let origin = if ring.is_empty() {
+                    col[s]
+                } else {
+                    ring.iter()
+                        .map(|&(v, len)| col[v as usize] - len)
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let mut row: Vec<f64> = col.iter().map(|phi| phi - origin).collect();
+                row[s] = 0.0;
+                for &(v, len) in ring {
+                    row[v as usize] = len;
+                }
+                if let Some(positions) = &self.chord_positions {
+                    let origin = positions[s];
+                    for (d, q) in row.iter_mut().zip(positions) {
+                        *d = d.max(norm(sub(*q, origin)));
+                    }
+                }
+                row
+            })
+            .collect()
+    }
+}
+
+/// Sorted, deduplicated one-rings in CSR form, each neighbour with `length(v, neighbour)`.
+fn one_rings(
+    n: usize,
+    triangles: &[[u32; 3]],
+    length: impl Fn(u32, u32) -> f64,
+) -> (Vec<usize>, Vec<(u32, f64)>) {
+    let mut lists: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for t in triangles {
+        for c in 0..3 {
+            lists[t[c] as usize].push(t[(c + 1) % 3]);
+            lists[t[c] as usize].push(t[(c + 2) % 3]);
+        }
+    }
+    let mut start = Vec::with_capacity(n + 1);
+    let mut ring = Vec::new();
+    start.push(0);
+    for (v, list) in lists.iter_mut().enumerate() {
+        list.sort_unstable();
+        list.dedup();
+        ring.extend(list.iter().map(|&w| (w, length(v as u32, w))));
+        start.push(ring.len());
+    }
+    (start, ring)
+}
+
+/// a·L + b·A with L's sparsity pattern (every diagonal entry of L is stored).
+fn combine(
+    stiffness: &SparseMatrix,
+    mass: &[f64],
+    a: f64,
+    b: f64,
+) -> Result<SparseMatrix, DistanceError> {
+    let s = stiffness.as_ref();
+    let mut triplets = Vec::with_capacity(s.compute_nnz() + mass.len());
+    for j in 0..s.ncols() {
+        for (i, &v) in s.row_idx_of_col(j).zip(s.val_of_col(j)) {
+            triplets.push(Triplet::new(i, j, a * v));
+        }
+    }
+    for (i, m) in mass.iter().enumerate() {
+        triplets.push(Triplet::new(i, i, b * m));
+    }
+    SparseMatrix::try_new_from_triplets(mass.len(), mass.len(), &triplets)
+        .map_err(|e| DistanceError::Factorization(format!("{e:?}")))
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffsym_loader::procedural::icosphere;
+
+    /// Heat-method distances on a 10k icosphere against great circles (unit-area units).
+    #[test]
+    fn icosphere_matches_great_circles_and_never_undercuts_chords() {
+        let (positions, triangles) = icosphere(5);
+        let operators = diffsym_laplacian::assemble(&positions, &triangles).unwrap();
+        let geodesic = HeatGeodesic::new(
+            &positions,
+            &triangles,
+            &operators,
+            &HeatParams::default(),
+            Par::Seq,
+        )
+        .unwrap();
+        let scale = 1.0 / operators.input_area.sqrt();
+        let sources = [0u32, 17, 5000, 10241];
+        let rows = geodesic.distances(&sources);
+        let mut relative_sum = 0.0;
+        let mut count = 0usize;
+        let mut worst_undercut = 0.0f64;
+        for (&s, row) in sources.iter().zip(&rows) {
+            let ps = positions[s as usize];
+            for (v, &d) in row.iter().enumerate() {
+                let pv = positions[v];
+                let cos = dot(ps, pv).clamp(-1.0, 1.0);
+                let exact = cos.acos() * scale;
+                let chord = norm(sub(ps, pv)) * scale;
+                worst_undercut = worst_undercut.max(chord - d);
+                if exact > 3.0 * geodesic.mean_edge() {
+                    relative_sum += (d - exact).abs() / exact;
+                    count += 1;
+                }
+            }
+        }
+        let mean_relative = relative_sum / count as f64;
+        // Measured: 0.11 %; the bound is 2 %.
+        assert!(mean_relative <= 0.02, "mean relative error {mean_relative}");
+        // Only rounding: the one-ring is set to its edge lengths, which equal the chords.
+        assert!(
+            worst_undercut <= 1e-12,
+            "a geodesic distance is {worst_undercut} below the straight line"
+        );
+    }
+}
