@@ -22,7 +22,10 @@ pub struct MeshInput {
 pub enum InputError {
     /// The path does not exist or cannot be read.
     #[error("{path}: {source}")]
-    Unreadable { path: PathBuf, source: std::io::Error },
+    Unreadable {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// A folder walk failed part-way.
     #[error("{0}")]
     Walk(#[from] walkdir::Error),
@@ -32,43 +35,66 @@ pub enum InputError {
 /// its file name), a folder is every mesh file below it in file-name order (id: the path
 /// relative to the folder), `-` is one path per line of stdin. Ids that would repeat get a
 /// `~2`, `~3`, … suffix, so no two meshes share an output folder.
-pub fn discover(inputs: Vec<PathBuf>) -> impl Iterator<Item = Result<MeshInput, InputError>> {
+pub fn discover(
+    inputs: Vec<PathBuf>,
+) -> impl Iterator<Item = Result<MeshInput, InputError>> + Send {
     let mut seen = HashSet::new();
     inputs
         .into_iter()
-        .flat_map(|input| -> Box<dyn Iterator<Item = Result<MeshInput, InputError>>> {
-            if input.as_os_str() == "-" {
-                Box::new(std::io::stdin().lock().lines().filter_map(|line| match line {
-                    Ok(line) if line.trim().is_empty() => None,
-                    Ok(line) => {
-                        let path = PathBuf::from(line.trim());
-                        Some(Ok(MeshInput { id: file_name_id(&path), path }))
-                    }
-                    Err(source) => Some(Err(InputError::Unreadable { path: "-".into(), source })),
-                }))
-            } else if input.is_dir() {
-                let root = input.clone();
-                Box::new(
-                    walkdir::WalkDir::new(&input)
-                        .follow_links(true)
-                        .sort_by_file_name()
-                        .into_iter()
-                        .filter_map(move |entry| match entry {
-                            Ok(e) if e.file_type().is_file() && is_mesh_file(e.path()) => {
-                                let relative = e.path().strip_prefix(&root).unwrap_or(e.path());
-                                Some(Ok(MeshInput { id: mesh_id(relative), path: e.path().to_owned() }))
-                            }
-                            Ok(_) => None,
-                            Err(e) => Some(Err(InputError::Walk(e))),
+        .flat_map(
+            |input| -> Box<dyn Iterator<Item = Result<MeshInput, InputError>> + Send> {
+                if input.as_os_str() == "-" {
+                    Box::new(
+                        std::io::BufReader::new(std::io::stdin())
+                            .lines()
+                            .filter_map(|line| match line {
+                                Ok(line) if line.trim().is_empty() => None,
+                                Ok(line) => {
+                                    let path = PathBuf::from(line.trim());
+                                    Some(Ok(MeshInput {
+                                        id: file_name_id(&path),
+                                        path,
+                                    }))
+                                }
+                                Err(source) => Some(Err(InputError::Unreadable {
+                                    path: "-".into(),
+                                    source,
+                                })),
+                            }),
+                    )
+                } else if input.is_dir() {
+                    let root = input.clone();
+                    Box::new(
+                        walkdir::WalkDir::new(&input)
+                            .follow_links(true)
+                            .sort_by_file_name()
+                            .into_iter()
+                            .filter_map(move |entry| match entry {
+                                Ok(e) if e.file_type().is_file() && is_mesh_file(e.path()) => {
+                                    let relative = e.path().strip_prefix(&root).unwrap_or(e.path());
+                                    Some(Ok(MeshInput {
+                                        id: mesh_id(relative),
+                                        path: e.path().to_owned(),
+                                    }))
+                                }
+                                Ok(_) => None,
+                                Err(e) => Some(Err(InputError::Walk(e))),
+                            }),
+                    )
+                } else {
+                    Box::new(std::iter::once(match std::fs::metadata(&input) {
+                        Ok(_) => Ok(MeshInput {
+                            id: file_name_id(&input),
+                            path: input,
                         }),
-                )
-            } else {
-                Box::new(std::iter::once(match std::fs::metadata(&input) {
-                    Ok(_) => Ok(MeshInput { id: file_name_id(&input), path: input }),
-                    Err(source) => Err(InputError::Unreadable { path: input, source }),
-                }))
-            }
-        })
+                        Err(source) => Err(InputError::Unreadable {
+                            path: input,
+                            source,
+                        }),
+                    }))
+                }
+            },
+        )
         .map(move |found| {
             found.map(|mut mesh| {
                 let base = mesh.id.clone();
@@ -102,14 +128,24 @@ pub fn mesh_id(relative: &Path) -> String {
             std::path::Component::Normal(part) => Some(
                 part.to_string_lossy()
                     .chars()
-                    .map(|ch| if ch.is_ascii_alphanumeric() || "._-".contains(ch) { ch } else { '_' })
+                    .map(|ch| {
+                        if ch.is_ascii_alphanumeric() || "._-".contains(ch) {
+                            ch
+                        } else {
+                            '_'
+                        }
+                    })
                     .collect(),
             ),
             _ => None,
         })
         .collect();
     let id = parts.join("__");
-    if id.is_empty() || id.starts_with('.') { format!("_{id}") } else { id }
+    if id.is_empty() || id.starts_with('.') {
+        format!("_{id}")
+    } else {
+        id
+    }
 }
 
 #[cfg(test)]
@@ -130,15 +166,19 @@ mod tests {
         for name in ["b.off", "a.PLY", "notes.txt", "sub/c.obj"] {
             std::fs::write(dir.path().join(name), "").unwrap();
         }
-        let found: Vec<MeshInput> =
-            discover(vec![dir.path().to_owned(), dir.path().join("b.off")]).map(Result::unwrap).collect();
+        let found: Vec<MeshInput> = discover(vec![dir.path().to_owned(), dir.path().join("b.off")])
+            .map(Result::unwrap)
+            .collect();
         let ids: Vec<&str> = found.iter().map(|m| m.id.as_str()).collect();
         assert_eq!(ids, ["a.PLY", "b.off", "sub__c.obj", "b.off~2"]);
     }
 
     #[test]
     fn a_missing_input_is_an_error_naming_it() {
-        let err = discover(vec!["/no/such/mesh.off".into()]).next().unwrap().unwrap_err();
+        let err = discover(vec!["/no/such/mesh.off".into()])
+            .next()
+            .unwrap()
+            .unwrap_err();
         assert!(err.to_string().contains("/no/such/mesh.off"));
     }
 }

@@ -11,9 +11,12 @@
 //!   and the pipeline call.
 //! - [`runtime`]: the generic streaming runtime: stage workers on bounded channels, error
 //!   envelopes, per-stage metrics and tracing. It knows items and stages, never geometry.
+//! - [`pipeline`]: the concrete `diffsym run` pipeline on the runtime: load → laplacian →
+//!   eigen (through the cache) → reporter, resumable by content key.
 //! - `src/main.rs`: the `diffsym` command line.
 
 pub mod cache;
 pub mod inputs;
+pub mod pipeline;
 pub mod runtime;
 pub mod spectrum;

@@ -3,14 +3,19 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use std::io::IsTerminal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use diffsym::cache::{EigenbasisCache, write_atomically};
+use diffsym::pipeline::{MeshOutcome, MeshStatus, RunOptions, StageWorkers, write_run_table};
+use diffsym::runtime::{DEFAULT_CAPACITY, TracingOptions, init_tracing};
 use diffsym::spectrum::{Spectrum, compute_spectrum};
 use diffsym_eigensolver::EigenParams;
 use diffsym_loader::{Mesh, RawMesh, load_mesh, procedural};
 use faer::Par;
-use tracing_subscriber::EnvFilter;
 
 /// Intrinsic symmetries of non-rigid shapes under the diffusion metric.
 #[derive(Parser)]
@@ -19,6 +24,9 @@ struct Cli {
     /// Log format on stderr (filter with RUST_LOG, e.g. RUST_LOG=diffsym=debug).
     #[arg(long, value_enum, default_value_t = LogFormat::Human, global = true)]
     log_format: LogFormat,
+    /// Write a Chrome/Perfetto trace of every stage span to FILE (open in ui.perfetto.dev).
+    #[arg(long, value_name = "FILE", global = true)]
+    trace_chrome: Option<PathBuf>,
     /// Threads for the numerics (default: all cores).
     #[arg(long, global = true)]
     threads: Option<usize>,
@@ -55,6 +63,34 @@ enum Command {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Stream meshes (files, folders walked recursively, or `-` for paths on stdin) through
+    /// the pipeline, writing OUT/<mesh-id>/summary.json and OUT/run.arrow.
+    Run {
+        /// Mesh files, folders, or `-`.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        eigen: EigenOptions,
+        /// Recompute meshes whose outputs already exist for the same content and parameters.
+        #[arg(long)]
+        force: bool,
+        /// Worker threads per stage, e.g. `--workers eigen=2,load=1` (stages: load,
+        /// laplacian, eigen; default: 1 each, eigen one per core).
+        #[arg(long, value_name = "STAGE=N,...")]
+        workers: Option<String>,
+        /// Input-channel capacity of every stage.
+        #[arg(long, default_value_t = DEFAULT_CAPACITY)]
+        queue: usize,
+        /// Cap on worker threads in total.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Also write the per-stage metrics as JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        metrics: Option<PathBuf>,
     },
     /// Run every stage on the built-in demo figure (a shape with a known reflection).
     Demo {
@@ -115,14 +151,21 @@ fn default_cache_dir() -> Option<PathBuf> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
-    let subscriber = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    match cli.log_format {
-        LogFormat::Human => subscriber.init(),
-        LogFormat::Json => subscriber.json().init(),
-    }
+    let tracing = TracingOptions {
+        format: match cli.log_format {
+            LogFormat::Human => diffsym::runtime::LogFormat::Human,
+            LogFormat::Json => diffsym::runtime::LogFormat::Json,
+        },
+        filter: None,
+        chrome_trace: cli.trace_chrome.clone(),
+    };
+    let _tracing_guard = match init_tracing(&tracing) {
+        Ok(guard) => guard,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let threads = cli
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -139,6 +182,25 @@ fn main() -> ExitCode {
             export_operators,
             json,
         } => eigen_command(&file, &eigen, export_operators.as_deref(), json, par),
+        Command::Run {
+            inputs,
+            out,
+            eigen,
+            force,
+            workers,
+            queue,
+            jobs,
+            metrics,
+        } => run_command(
+            inputs,
+            out,
+            &eigen,
+            force,
+            workers.as_deref(),
+            queue,
+            jobs,
+            metrics.as_deref(),
+        ),
         Command::Demo { out, eigen } => demo(&out, &eigen, par),
     };
     match result {
@@ -265,6 +327,180 @@ fn print_spectrum(mesh: &Mesh, spectrum: &Spectrum) {
         "laplacian {:.3} s, eigensolve {:.3} s (factor {:.3} s, {} solves, {} restarts)",
         spectrum.laplacian_seconds, spectrum.eigen_seconds, s.factor_seconds, s.solves, s.restarts
     );
+}
+
+/// Parses `eigen=2,load=1` over the defaults.
+fn parse_workers(text: Option<&str>) -> Result<StageWorkers> {
+    let mut workers = StageWorkers::default();
+    for part in text
+        .unwrap_or("")
+        .split(',')
+        .filter(|p| !p.trim().is_empty())
+    {
+        let (stage, count) = part
+            .split_once('=')
+            .with_context(|| format!("--workers: {part:?} is not STAGE=N"))?;
+        let count: usize = count
+            .trim()
+            .parse()
+            .with_context(|| format!("--workers: {count:?} is not a number"))?;
+        let slot = match stage.trim() {
+            "load" => &mut workers.load,
+            "laplacian" => &mut workers.laplacian,
+            "eigen" => &mut workers.eigen,
+            other => anyhow::bail!("--workers: unknown stage {other:?} (load, laplacian, eigen)"),
+        };
+        *slot = count.max(1);
+    }
+    Ok(workers)
+}
+
+/// Ctrl-C once: stop taking meshes and let the ones in flight finish; twice: abort.
+fn install_interrupt_handler() -> Arc<AtomicBool> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let presses = AtomicUsize::new(0);
+    let flag = Arc::clone(&cancel);
+    let installed = ctrlc::set_handler(move || {
+        if presses.fetch_add(1, Ordering::SeqCst) == 0 {
+            eprintln!("\ninterrupted: finishing the meshes in flight (Ctrl-C again to abort)");
+            flag.store(true, Ordering::SeqCst);
+        } else {
+            eprintln!("\naborted");
+            std::process::exit(130);
+        }
+    });
+    if let Err(e) = installed {
+        tracing::warn!(error = %e, "no Ctrl-C handler: an interrupt stops the run at once");
+    }
+    cancel
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_command(
+    inputs: Vec<PathBuf>,
+    out: PathBuf,
+    eigen: &EigenOptions,
+    force: bool,
+    workers: Option<&str>,
+    queue: usize,
+    jobs: Option<usize>,
+    metrics: Option<&Path>,
+) -> Result<ExitCode> {
+    let options = RunOptions {
+        inputs,
+        out,
+        eigen: eigen.params(),
+        cache: eigen.cache(),
+        force,
+        workers: parse_workers(workers)?,
+        queue,
+        jobs,
+        cancel: Some(install_interrupt_handler()),
+    };
+    let terminal = std::io::stderr().is_terminal();
+    let bar = indicatif::ProgressBar::hidden();
+    if terminal {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} meshes  {msg}  eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+    }
+    let stop_ticker = AtomicBool::new(false);
+    let result = std::thread::scope(|scope| {
+        let result = diffsym::pipeline::run(
+            &options,
+            |outcome| {
+                let line = describe(outcome);
+                if terminal {
+                    bar.inc(1);
+                    if matches!(outcome.status, MeshStatus::Failed { .. }) {
+                        bar.println(line);
+                    }
+                } else {
+                    println!("{line}");
+                }
+            },
+            |progress| {
+                if !terminal {
+                    return;
+                }
+                let (bar, stop) = (&bar, &stop_ticker);
+                scope.spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        let p = progress();
+                        bar.set_length(p.total.unwrap_or(p.emitted).max(p.done));
+                        bar.set_position(p.done);
+                        let occupancy: Vec<String> = p
+                            .stages
+                            .iter()
+                            .filter(|s| s.in_flight + s.queued > 0)
+                            .map(|s| {
+                                format!("{} {}/{}+{}", s.name, s.in_flight, s.workers, s.queued)
+                            })
+                            .collect();
+                        bar.set_message(occupancy.join("  "));
+                        std::thread::sleep(std::time::Duration::from_millis(200));
+                    }
+                });
+            },
+        );
+        stop_ticker.store(true, Ordering::Relaxed);
+        result
+    })?;
+    bar.finish_and_clear();
+    let table = write_run_table(&options.out, &result.meshes)?;
+    println!("{}", result.report.table());
+    if let Some(path) = metrics {
+        write_atomically(path, |f| {
+            serde_json::to_writer_pretty(std::io::BufWriter::new(f), &result.report)
+                .map_err(std::io::Error::other)
+        })
+        .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let (mut done, mut cached) = (0, 0);
+    for mesh in &result.meshes {
+        match mesh.status {
+            MeshStatus::Done => done += 1,
+            MeshStatus::Cached => cached += 1,
+            MeshStatus::Failed { .. } => {}
+        }
+    }
+    let failures: Vec<&MeshOutcome> = result.failures().collect();
+    println!(
+        "{} meshes: {done} done, {cached} cached (unchanged since an earlier run), {} failed; table {}",
+        result.meshes.len(),
+        failures.len(),
+        table.display()
+    );
+    if failures.is_empty() {
+        return Ok(ExitCode::SUCCESS);
+    }
+    eprintln!("failed meshes:");
+    for failure in failures {
+        eprintln!("  {}", describe(failure));
+    }
+    Ok(ExitCode::FAILURE)
+}
+
+/// One line about a finished mesh.
+fn describe(outcome: &MeshOutcome) -> String {
+    let source = outcome.source.display();
+    match (&outcome.status, &outcome.summary) {
+        (MeshStatus::Failed { stage, reason }, _) => format!("failed {source} [{stage}]: {reason}"),
+        (MeshStatus::Cached, _) => format!("cached {source}"),
+        (MeshStatus::Done, Some(summary)) => {
+            let seconds: f64 = summary.timings.values().sum();
+            format!(
+                "done   {source}: {} vertices, {:.2} s",
+                summary.report.vertices, seconds
+            )
+        }
+        (MeshStatus::Done, None) => format!("done   {source}"),
+    }
 }
 
 fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {

@@ -10,7 +10,7 @@ use faer::Par;
 use crate::cache::{CacheError, EigenbasisCache, Lookup, cache_key};
 
 /// Where an eigenbasis came from.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CacheOutcome {
     /// No cache was given.

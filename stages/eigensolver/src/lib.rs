@@ -27,7 +27,7 @@ use faer::sparse::linalg::matmul::sparse_dense_matmul;
 use faer::{Accum, Conj, Mat, MatMut, MatRef, Par, Side};
 
 /// Parameters of the eigensolve; `Default` gives the project's standard settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EigenParams {
     /// Number of eigenpairs wanted, counting the constant one (λ₀ = 0).
     pub count: usize,

@@ -1,0 +1,551 @@
+//! The concrete pipeline of `diffsym run`: discovery → load → laplacian → eigen (through the
+//! cache) → reporter, on the generic [`runtime`](crate::runtime).
+//!
+//! Resumable: each mesh's outputs are keyed by the BLAKE3 hash of its file's bytes and the
+//! run's parameters; a mesh whose `summary.json` carries the same key is skipped (counted as
+//! cached) unless `force` is set. Every output is written atomically, so an interrupted run
+//! leaves complete results only; temporary files of a killed run are removed at the next
+//! start.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use diffsym_eigensolver::EigenParams;
+use diffsym_laplacian::Operators;
+use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
+use faer::Par;
+use serde::{Deserialize, Serialize};
+
+use crate::cache::{EigenbasisCache, write_atomically};
+use crate::inputs::{MeshInput, discover};
+use crate::runtime::{
+    Envelope, Pipeline, Progress, RunReport, RuntimeConfig, SinkSpec, StageError, StageSpec,
+};
+use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
+
+/// Version of the per-mesh summary layout; part of the resume key.
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v1";
+
+/// Stage names, in pipeline order (the source row is called `source`).
+pub const STAGES: [&str; 4] = ["load", "laplacian", "eigen", "reporter"];
+
+/// Worker threads per stage.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StageWorkers {
+    /// Parsing and cleaning.
+    pub load: usize,
+    /// Operator assembly.
+    pub laplacian: usize,
+    /// Eigensolves (the expensive stage).
+    pub eigen: usize,
+}
+
+impl Default for StageWorkers {
+    /// One worker per stage except the eigensolver, which gets one per core.
+    fn default() -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Self {
+            load: 1,
+            laplacian: 1,
+            eigen: cores,
+        }
+    }
+}
+
+/// Everything a run needs.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Files, folders, or `-` for a list on stdin.
+    pub inputs: Vec<PathBuf>,
+    /// Output folder: `<out>/<mesh-id>/summary.json`, `<out>/run.arrow`.
+    pub out: PathBuf,
+    /// Eigensolver parameters.
+    pub eigen: EigenParams,
+    /// Eigenbasis cache, if any.
+    pub cache: Option<EigenbasisCache>,
+    /// Recompute meshes whose outputs already exist.
+    pub force: bool,
+    /// Worker threads per stage.
+    pub workers: StageWorkers,
+    /// Input-channel capacity of every stage.
+    pub queue: usize,
+    /// Cap on total worker threads (numerics threads included).
+    pub jobs: Option<usize>,
+    /// Set to stop taking new meshes; in-flight ones finish.
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+/// What became of one mesh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshStatus {
+    /// Processed in this run.
+    Done,
+    /// Outputs from an earlier run with the same key were kept.
+    Cached,
+    /// A stage failed; `stage` and `reason` say where and why.
+    Failed { stage: String, reason: String },
+}
+
+/// One mesh's line in the run table.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MeshOutcome {
+    /// Mesh id (output folder name).
+    pub id: String,
+    /// Input file.
+    pub source: PathBuf,
+    /// Done, cached or failed.
+    pub status: MeshStatus,
+    /// The summary, when there is one.
+    pub summary: Option<MeshSummary>,
+}
+
+/// The `summary.json` of one mesh (DESIGN §4).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MeshSummary {
+    /// [`SUMMARY_FORMAT`].
+    pub format: String,
+    /// Input path.
+    pub mesh: PathBuf,
+    /// Mesh id.
+    pub id: String,
+    /// Resume key: BLAKE3 of the file's bytes, the format and the parameters.
+    pub key: String,
+    /// Input vertex count.
+    pub vertices: usize,
+    /// Input face count.
+    pub faces: usize,
+    /// The cleaning report.
+    pub report: CleaningReport,
+    /// The parameters of the run that made this summary.
+    pub parameters: serde_json::Value,
+    /// Eigenvalues, ascending (unit-area mesh).
+    pub eigenvalues: Vec<f64>,
+    /// How the eigenbasis was obtained and how accurate it is.
+    pub eigenbasis: EigenbasisSummary,
+    /// Seconds per stage.
+    pub timings: BTreeMap<String, f64>,
+}
+
+/// Accuracy and provenance of a mesh's eigenbasis.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EigenbasisSummary {
+    /// Largest per-pair residual.
+    pub worst_residual: f64,
+    /// ‖ΦᵀAΦ − I‖_max.
+    pub orthonormality_error: f64,
+    /// Whether the cache served it.
+    pub cache: CacheOutcome,
+    /// Solver counters (zeros on a cache hit).
+    pub solver: diffsym_eigensolver::SolveStats,
+}
+
+/// What a finished run hands back.
+#[derive(Debug)]
+pub struct RunResult {
+    /// Per-stage metrics of the processed meshes.
+    pub report: RunReport,
+    /// Every mesh, in order of completion (cached ones first).
+    pub meshes: Vec<MeshOutcome>,
+}
+
+impl RunResult {
+    /// The failed meshes.
+    pub fn failures(&self) -> impl Iterator<Item = &MeshOutcome> {
+        self.meshes
+            .iter()
+            .filter(|m| matches!(m.status, MeshStatus::Failed { .. }))
+    }
+}
+
+/// A mesh file read by the source, with its resume key.
+struct MeshFile {
+    path: PathBuf,
+    bytes: Result<Vec<u8>, String>,
+    key: String,
+}
+
+/// A loaded mesh on its way through the stages.
+struct LoadedMesh {
+    mesh: Mesh,
+    key: String,
+}
+
+struct MeshWithOperators {
+    mesh: Mesh,
+    key: String,
+    operators: Operators,
+}
+
+struct SolvedMesh {
+    mesh: Mesh,
+    key: String,
+    spectrum: Spectrum,
+}
+
+/// The parameters that change a mesh's results, as recorded in its summary and hashed into
+/// its key.
+fn parameters_json(options: &RunOptions) -> serde_json::Value {
+    serde_json::json!({ "eigen": options.eigen })
+}
+
+/// BLAKE3 of the file's bytes, the summary format and the parameters.
+fn resume_key(bytes: &[u8], parameters: &serde_json::Value) -> String {
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(SUMMARY_FORMAT.as_bytes());
+    hasher.update(parameters.to_string().as_bytes());
+    hasher.update(bytes);
+    hasher.finalize().to_hex().to_string()
+}
+
+fn summary_path(out: &Path, id: &str) -> PathBuf {
+    out.join(id).join("summary.json")
+}
+
+/// The summary of an earlier run, if it exists and parses.
+fn existing_summary(out: &Path, id: &str) -> Option<MeshSummary> {
+    let bytes = std::fs::read(summary_path(out, id)).ok()?;
+    serde_json::from_slice(&bytes).ok()
+}
+
+/// Removes temporary files (`.<name>.<pid>-<n>.tmp`) that a killed run left in `out`.
+fn remove_stale_temporaries(out: &Path) {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return;
+    };
+    for dir in entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .chain([out.to_owned()])
+    {
+        let Ok(files) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for file in files.flatten() {
+            let name = file.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') && name.ends_with(".tmp") {
+                match std::fs::remove_file(file.path()) {
+                    Ok(()) => {
+                        tracing::info!(file = %file.path().display(), "removed a partial file of an interrupted run")
+                    }
+                    Err(e) => {
+                        tracing::warn!(file = %file.path().display(), error = %e, "could not remove a partial file")
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Runs the pipeline over every mesh of `options.inputs`. `on_mesh` is called on the
+/// reporter thread as each mesh finishes (cached ones as they are found); `on_start` gets the
+/// live progress of the run, for a progress bar.
+pub fn run(
+    options: &RunOptions,
+    mut on_mesh: impl FnMut(&MeshOutcome),
+    on_start: impl FnOnce(Box<dyn Fn() -> Progress + Send + Sync>),
+) -> std::io::Result<RunResult> {
+    std::fs::create_dir_all(&options.out)?;
+    remove_stale_temporaries(&options.out);
+    let parameters = parameters_json(options);
+    let cached: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
+    let discovery_failures: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
+    let eigen_threads =
+        options.jobs.unwrap_or(usize::MAX).saturating_sub(2).max(1) / options.workers.eigen.max(1);
+    let eigen_par = if eigen_threads > 1 {
+        Par::rayon(eigen_threads.min(16))
+    } else {
+        Par::Seq
+    };
+
+    let source = discover(options.inputs.clone()).filter_map(|found| {
+        let input = match found {
+            Ok(input) => input,
+            Err(e) => {
+                tracing::warn!(error = %e, "input skipped");
+                discovery_failures
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(MeshOutcome {
+                        id: String::new(),
+                        source: PathBuf::new(),
+                        status: MeshStatus::Failed {
+                            stage: "source".into(),
+                            reason: e.to_string(),
+                        },
+                        summary: None,
+                    });
+                return None;
+            }
+        };
+        let MeshInput { id, path } = input;
+        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()));
+        let key = bytes
+            .as_ref()
+            .map_or_else(|_| String::new(), |b| resume_key(b, &parameters));
+        if !options.force && bytes.is_ok() {
+            if let Some(summary) = existing_summary(&options.out, &id).filter(|s| s.key == key) {
+                cached
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(MeshOutcome {
+                        id,
+                        source: path,
+                        status: MeshStatus::Cached,
+                        summary: Some(summary),
+                    });
+                return None;
+            }
+        }
+        Some(Envelope::new(
+            id,
+            path.clone(),
+            MeshFile { path, bytes, key },
+        ))
+    });
+
+    let config = RuntimeConfig {
+        cancel: options.cancel.clone(),
+        jobs: options.jobs,
+        expected_items: None,
+    };
+    let stage = |name: &str, workers: usize| {
+        StageSpec::new(name)
+            .workers(workers)
+            .capacity(options.queue)
+    };
+    let mut finished = Vec::new();
+    let pipeline = Pipeline::new(config).source(source).stage(
+        stage("load", options.workers.load),
+        |file: MeshFile| {
+            let bytes = file.bytes.map_err(StageError::msg)?;
+            let raw = parse_bytes(FileKind::from_path(&file.path)?, &bytes, &file.path)?;
+            Ok::<_, StageError>(LoadedMesh {
+                mesh: clean(raw)?,
+                key: file.key,
+            })
+        },
+    );
+    let run = pipeline
+        .stage(
+            stage("laplacian", options.workers.laplacian),
+            |loaded: LoadedMesh| {
+                let operators =
+                    diffsym_laplacian::assemble(&loaded.mesh.positions, &loaded.mesh.triangles)?;
+                Ok::<_, StageError>(MeshWithOperators {
+                    mesh: loaded.mesh,
+                    key: loaded.key,
+                    operators,
+                })
+            },
+        )
+        .stage(
+            stage("eigen", options.workers.eigen),
+            |m: MeshWithOperators| {
+                let spectrum = eigenbasis_through_cache(
+                    &m.mesh,
+                    m.operators,
+                    &options.eigen,
+                    options.cache.as_ref(),
+                    eigen_par,
+                )?;
+                Ok::<_, StageError>(SolvedMesh {
+                    mesh: m.mesh,
+                    key: m.key,
+                    spectrum,
+                })
+            },
+        )
+        .sink(
+            SinkSpec::new("reporter").capacity(options.queue),
+            |envelope: Envelope<SolvedMesh>| {
+                let outcome = report(&options.out, &parameters, envelope);
+                on_mesh(&outcome);
+                finished.push(outcome);
+            },
+        );
+    let metrics = run.metrics();
+    on_start(Box::new(move || metrics.progress()));
+    let report = run.wait();
+    let mut meshes = discovery_failures
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner());
+    meshes.extend(cached.into_inner().unwrap_or_else(|p| p.into_inner()));
+    meshes.extend(finished);
+    Ok(RunResult { report, meshes })
+}
+
+/// The reporter: writes `summary.json` for a healthy mesh, describes a failed one.
+fn report(
+    out: &Path,
+    parameters: &serde_json::Value,
+    envelope: Envelope<SolvedMesh>,
+) -> MeshOutcome {
+    let start = Instant::now();
+    let mut timings: BTreeMap<String, f64> = envelope.timings.iter().cloned().collect();
+    let solved = match envelope.payload {
+        Ok(solved) => solved,
+        Err(failure) => {
+            return MeshOutcome {
+                id: envelope.name,
+                source: envelope.path,
+                status: MeshStatus::Failed {
+                    stage: failure.stage,
+                    reason: failure.message,
+                },
+                summary: None,
+            };
+        }
+    };
+    let SolvedMesh {
+        mesh,
+        key,
+        spectrum,
+    } = solved;
+    let basis = &spectrum.basis;
+    let mut summary = MeshSummary {
+        format: SUMMARY_FORMAT.into(),
+        mesh: envelope.path.clone(),
+        id: envelope.name.clone(),
+        key,
+        vertices: mesh.report.input_vertices,
+        faces: mesh.report.input_faces,
+        report: mesh.report.clone(),
+        parameters: parameters.clone(),
+        eigenvalues: basis.values.clone(),
+        eigenbasis: EigenbasisSummary {
+            worst_residual: basis.residuals.iter().cloned().fold(0.0, f64::max),
+            orthonormality_error: basis.orthonormality_error,
+            cache: spectrum.cache.clone(),
+            solver: basis.stats.clone(),
+        },
+        timings: BTreeMap::new(),
+    };
+    timings.insert("reporter".into(), start.elapsed().as_secs_f64());
+    summary.timings = timings;
+    let path = summary_path(out, &envelope.name);
+    let written = path
+        .parent()
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .and_then(|()| {
+            write_atomically(&path, |f| {
+                serde_json::to_writer_pretty(std::io::BufWriter::new(f), &summary)
+                    .map_err(std::io::Error::other)
+            })
+        });
+    match written {
+        Ok(()) => MeshOutcome {
+            id: envelope.name,
+            source: envelope.path,
+            status: MeshStatus::Done,
+            summary: Some(summary),
+        },
+        Err(e) => MeshOutcome {
+            id: envelope.name,
+            source: envelope.path,
+            status: MeshStatus::Failed {
+                stage: "reporter".into(),
+                reason: format!("{}: {e}", path.display()),
+            },
+            summary: None,
+        },
+    }
+}
+
+/// Writes the run table `<out>/run.arrow` (Arrow IPC, one row per mesh) atomically.
+///
+/// Columns: `id`, `source`, `status` (`done` / `cached` / `failed`), `failed_stage`,
+/// `reason`, `vertices`, `faces` (input counts), `kept_vertices`, `kept_triangles`,
+/// `eigenpairs`, `lambda_1`, `worst_residual`, `eigen_cache`, and `<stage>_s` for each of
+/// [`STAGES`]; absent values are null.
+pub fn write_run_table(out: &Path, meshes: &[MeshOutcome]) -> std::io::Result<PathBuf> {
+    use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
+    use arrow_schema::{DataType, Field, Schema};
+
+    let text = |f: &dyn Fn(&MeshOutcome) -> Option<String>| -> ArrayRef {
+        Arc::new(StringArray::from(meshes.iter().map(f).collect::<Vec<_>>()))
+    };
+    let count = |f: &dyn Fn(&MeshSummary) -> u64| -> ArrayRef {
+        Arc::new(UInt64Array::from(
+            meshes
+                .iter()
+                .map(|m| m.summary.as_ref().map(f))
+                .collect::<Vec<_>>(),
+        ))
+    };
+    let real = |f: &dyn Fn(&MeshSummary) -> Option<f64>| -> ArrayRef {
+        Arc::new(Float64Array::from(
+            meshes
+                .iter()
+                .map(|m| m.summary.as_ref().and_then(f))
+                .collect::<Vec<_>>(),
+        ))
+    };
+    let failed = |m: &MeshOutcome| match &m.status {
+        MeshStatus::Failed { stage, reason } => Some((stage.clone(), reason.clone())),
+        _ => None,
+    };
+    let mut fields = vec![
+        Field::new("id", DataType::Utf8, false),
+        Field::new("source", DataType::Utf8, false),
+        Field::new("status", DataType::Utf8, false),
+        Field::new("failed_stage", DataType::Utf8, true),
+        Field::new("reason", DataType::Utf8, true),
+        Field::new("vertices", DataType::UInt64, true),
+        Field::new("faces", DataType::UInt64, true),
+        Field::new("kept_vertices", DataType::UInt64, true),
+        Field::new("kept_triangles", DataType::UInt64, true),
+        Field::new("eigenpairs", DataType::UInt64, true),
+        Field::new("lambda_1", DataType::Float64, true),
+        Field::new("worst_residual", DataType::Float64, true),
+        Field::new("eigen_cache", DataType::Utf8, true),
+    ];
+    let mut columns = vec![
+        text(&|m| Some(m.id.clone())),
+        text(&|m| Some(m.source.display().to_string())),
+        text(&|m| {
+            Some(match m.status {
+                MeshStatus::Done => "done".into(),
+                MeshStatus::Cached => "cached".into(),
+                MeshStatus::Failed { .. } => "failed".into(),
+            })
+        }),
+        text(&|m| failed(m).map(|f| f.0)),
+        text(&|m| failed(m).map(|f| f.1)),
+        count(&|s| s.vertices as u64),
+        count(&|s| s.faces as u64),
+        count(&|s| s.report.vertices as u64),
+        count(&|s| s.report.triangles as u64),
+        count(&|s| s.eigenvalues.len() as u64),
+        real(&|s| s.eigenvalues.get(1).copied()),
+        real(&|s| Some(s.eigenbasis.worst_residual)),
+        text(&|m| {
+            m.summary.as_ref().map(|s| match &s.eigenbasis.cache {
+                CacheOutcome::Disabled => "disabled".into(),
+                CacheOutcome::Hit => "hit".into(),
+                CacheOutcome::Miss => "miss".into(),
+                CacheOutcome::Recomputed { .. } => "recomputed".into(),
+            })
+        }),
+    ];
+    for stage in STAGES {
+        fields.push(Field::new(format!("{stage}_s"), DataType::Float64, true));
+        columns.push(real(&|s| s.timings.get(stage).copied()));
+    }
+    let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+        .map_err(std::io::Error::other)?;
+    let path = out.join("run.arrow");
+    write_atomically(&path, |file| {
+        let mut writer =
+            arrow_ipc::writer::FileWriter::try_new(std::io::BufWriter::new(file), &batch.schema())
+                .map_err(std::io::Error::other)?;
+        writer.write(&batch).map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)?;
+        std::io::Write::flush(&mut writer.into_inner().map_err(std::io::Error::other)?)
+    })?;
+    Ok(path)
+}
