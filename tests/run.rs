@@ -1,0 +1,197 @@
+//! `diffsym run` end to end on real collections: bad files are reported and the rest go on,
+//! reruns are served from earlier results, and a killed run restarts without duplicates or
+//! partial files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use diffsym_loader::shared_data_dir;
+
+fn diffsym() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_diffsym"))
+}
+
+fn data() -> Option<PathBuf> {
+    let data = shared_data_dir();
+    if data.is_none() {
+        eprintln!("skipping: no shared data folder (set DIFFSYM_DATA)");
+    }
+    data
+}
+
+fn summaries(out: &Path) -> Vec<PathBuf> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("summary.json").exists())
+        .collect();
+    found.sort();
+    found
+}
+
+fn temporaries(out: &Path) -> Vec<PathBuf> {
+    walk(out)
+        .into_iter()
+        .filter(|p| p.file_name().unwrap().to_string_lossy().ends_with(".tmp"))
+        .collect()
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut all = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            all.extend(walk(&path));
+        } else {
+            all.push(path);
+        }
+    }
+    all
+}
+
+#[test]
+fn camel_and_bad_with_broken_files_report_every_failure_and_finish_the_rest() {
+    let Some(data) = data() else { return };
+    let broken = tempfile::tempdir().unwrap();
+    let good = std::fs::read(data.join("camel/camel-gallop-01.off")).unwrap();
+    std::fs::write(broken.path().join("truncated.off"), &good[..good.len() / 3]).unwrap();
+    std::fs::write(
+        broken.path().join("random.ply"),
+        (0..5000u32)
+            .map(|i| (i.wrapping_mul(2654435761) >> 24) as u8)
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
+    std::fs::write(broken.path().join("empty.obj"), b"").unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let cache = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str]| {
+        diffsym()
+            .arg("run")
+            .arg(data.join("camel"))
+            .arg(data.join("bad"))
+            .arg(broken.path())
+            .arg("--out")
+            .arg(out.path())
+            .arg("--cache")
+            .arg(cache.path())
+            .args(["-k", "30"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let first = run(&[]);
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    let stderr = String::from_utf8_lossy(&first.stderr);
+    assert!(
+        !first.status.success(),
+        "failures make the exit code non-zero"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for name in ["truncated.off", "random.ply", "empty.obj"] {
+        let line = stderr
+            .lines()
+            .find(|l| l.contains(name) && l.trim_start().starts_with("failed"))
+            .unwrap_or_else(|| panic!("{name} not reported:\n{stderr}"));
+        assert!(line.contains("[load]"), "failure names its stage: {line}");
+    }
+    assert!(stdout.contains("18 meshes: 15 done, 0 cached"), "{stdout}");
+    let done = summaries(out.path());
+    assert_eq!(done.len(), 15, "every good mesh has a summary: {done:?}");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.path().join("bun000_rangescan.off/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["vertices"], 40256);
+    assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 30);
+    assert_eq!(
+        summary["report"]["input"]["isolated_vertices"], 11,
+        "the scan's defects are reported"
+    );
+    assert!(out.path().join("run.arrow").exists());
+
+    let second = run(&[]);
+    let stdout = String::from_utf8_lossy(&second.stdout);
+    assert!(
+        stdout.contains("18 meshes: 0 done, 15 cached"),
+        "a rerun is all cached: {stdout}"
+    );
+
+    let forced = run(&["--force"]);
+    let stdout = String::from_utf8_lossy(&forced.stdout);
+    assert!(stdout.contains("18 meshes: 15 done, 0 cached"), "{stdout}");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.path().join("camel-gallop-05.off/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        summary["eigenbasis"]["cache"], "hit",
+        "--force recomputes, the eigenbasis cache still serves"
+    );
+    assert!(temporaries(out.path()).is_empty());
+}
+
+#[test]
+fn a_killed_run_restarts_without_duplicates_or_partial_files() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let start = || {
+        diffsym()
+            .arg("run")
+            .arg(data.join("shrec16"))
+            .arg("--out")
+            .arg(out.path())
+            .args(["--no-cache", "-k", "60", "--workers", "eigen=1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut child = start();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while summaries(out.path()).len() < 3 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = summaries(out.path()).len();
+    assert!(
+        (3..15).contains(&before),
+        "killed part-way: {before} of 15 done"
+    );
+    for summary in summaries(out.path()) {
+        let parsed: Result<serde_json::Value, _> =
+            serde_json::from_slice(&std::fs::read(summary.join("summary.json")).unwrap());
+        assert!(parsed.is_ok(), "a summary left by the killed run is whole");
+    }
+    let restarted = diffsym()
+        .arg("run")
+        .arg(data.join("shrec16"))
+        .arg("--out")
+        .arg(out.path())
+        .args(["--no-cache", "-k", "60"])
+        .output()
+        .unwrap();
+    assert!(
+        restarted.status.success(),
+        "{}",
+        String::from_utf8_lossy(&restarted.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&restarted.stdout);
+    assert!(
+        stdout.contains(&format!("15 meshes: {} done, {before} cached", 15 - before)),
+        "{stdout}"
+    );
+    assert_eq!(summaries(out.path()).len(), 15);
+    let folders = std::fs::read_dir(out.path())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().is_dir())
+        .count();
+    assert_eq!(folders, 15, "one output folder per mesh, none twice");
+    assert!(
+        temporaries(out.path()).is_empty(),
+        "no partial files: {:?}",
+        temporaries(out.path())
+    );
+}
