@@ -39,6 +39,46 @@ pub struct CacheStats {
     pub pair_queries: usize,
 }
 
+/// Symmetric distances among a set of points, row-major, zero diagonal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DistanceMatrix {
+    size: usize,
+    values: Vec<f64>,
+}
+
+impl DistanceMatrix {
+    /// Builds a matrix from row-major values (`size × size`).
+    pub fn from_values(size: usize, values: Vec<f64>) -> Self {
+        assert_eq!(values.len(), size * size, "a distance matrix is square");
+        Self { size, values }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.size
+    }
+
+    /// True when there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.size == 0
+    }
+
+    /// d(points[i], points[j]).
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.values[i * self.size + j]
+    }
+
+    /// Distances from point i to every point.
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.values[i * self.size..(i + 1) * self.size]
+    }
+
+    /// The largest entry (the diameter of the point set).
+    pub fn max(&self) -> f64 {
+        self.values.iter().cloned().fold(0.0, f64::max)
+    }
+}
+
 /// The metric behind a cache.
 #[derive(Debug)]
 enum Backend {
@@ -185,6 +225,43 @@ impl DistanceCache {
             self.insert(s, row);
         }
         out
+    }
+
+    /// All pairwise distances among `points` (the dense sample set the matcher and the search
+    /// work on). Diffusion: direct; geodesic: the points' rows, computed in blocks.
+    pub fn matrix(&mut self, points: &[u32]) -> DistanceMatrix {
+        let n = points.len();
+        let mut values = vec![0.0; n * n];
+        if let Backend::Diffusion(e) = &self.backend {
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = e.distance(points[i], points[j]);
+                    values[i * n + j] = d;
+                    values[j * n + i] = d;
+                }
+            }
+        } else {
+            let block = 64;
+            for (b, chunk) in points.chunks(block).enumerate() {
+                let rows = self.rows(chunk);
+                for (k, row) in rows.iter().enumerate() {
+                    let i = b * block + k;
+                    for (j, &p) in points.iter().enumerate() {
+                        values[i * n + j] = row[p as usize];
+                    }
+                }
+            }
+            // Heat-method rows are not exactly symmetric; the matrix is made so.
+            for i in 0..n {
+                values[i * n + i] = 0.0;
+                for j in i + 1..n {
+                    let d = 0.5 * (values[i * n + j] + values[j * n + i]);
+                    values[i * n + j] = d;
+                    values[j * n + i] = d;
+                }
+            }
+        }
+        DistanceMatrix { size: n, values }
     }
 
     fn insert(&mut self, source: u32, row: Arc<[f64]>) {
