@@ -2,14 +2,24 @@
 //! report's JSON and table, and the Chrome trace of stage spans.
 
 use std::collections::HashSet;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, PoisonError, RwLock, RwLockReadGuard};
 use std::time::{Duration, Instant};
 
 use diffsym::runtime::{
     Envelope, LogFormat, Pipeline, RunReport, RuntimeConfig, SinkSpec, StageError, StageKind,
     StageSpec, TracingOptions, build_subscriber,
 };
+
+/// Tracing decides once per call site whether anyone listens, and a call site first reached
+/// on one thread while another thread creates a subscriber can miss it (a race in
+/// tracing-core that only multi-subscriber processes such as this test binary meet). The
+/// trace test therefore runs alone (write lock); every other test takes a read lock.
+static TRACING: RwLock<()> = RwLock::new(());
+
+fn shared() -> RwLockReadGuard<'static, ()> {
+    TRACING.read().unwrap_or_else(PoisonError::into_inner)
+}
 
 fn items(n: usize) -> impl Iterator<Item = Envelope<usize>> + Send {
     (0..n).map(|i| Envelope::new(format!("mesh{i:03}"), format!("/shapes/mesh{i:03}.ply"), i))
@@ -33,6 +43,7 @@ fn alive_bound(capacities: &[usize], workers: &[usize]) -> usize {
 
 #[test]
 fn backpressure_bounds_items_alive_and_throttles_the_source() {
+    let _shared = shared();
     const N: usize = 200;
     const PROBE: usize = 150;
     // Three stages with input capacity 2 and 1, 2, 1 workers, then the sink (capacity 2).
@@ -136,6 +147,7 @@ fn quiet_expected_panics() {
 
 #[test]
 fn errors_and_panics_become_failures_and_the_run_goes_on() {
+    let _shared = shared();
     const N: usize = 50;
     let fails = |i: usize| i % 7 == 3;
     let panics = |i: usize| i % 11 == 5 && !fails(i);
@@ -251,6 +263,7 @@ fn sleeping_run(workers: usize) -> (RunReport, usize) {
 
 #[test]
 fn fan_out_speeds_up_a_sleeping_stage() {
+    let _shared = shared();
     let (one, one_busiest) = sleeping_run(1);
     let (four, four_busiest) = sleeping_run(4);
     // Occupancy seen live: one item at a time, then up to four.
@@ -291,6 +304,7 @@ fn fan_out_speeds_up_a_sleeping_stage() {
 
 #[test]
 fn cancel_stops_the_source_and_drains_what_was_emitted() {
+    let _shared = shared();
     let cancel = Arc::new(AtomicBool::new(false));
     let config = RuntimeConfig {
         cancel: Some(Arc::clone(&cancel)),
@@ -335,6 +349,7 @@ fn cancel_stops_the_source_and_drains_what_was_emitted() {
 
 #[test]
 fn report_round_trips_through_json_and_tables_every_stage() {
+    let _shared = shared();
     let run = Pipeline::new(RuntimeConfig {
         jobs: Some(3),
         ..RuntimeConfig::default()
@@ -397,6 +412,7 @@ fn report_round_trips_through_json_and_tables_every_stage() {
 
 #[test]
 fn chrome_trace_has_a_span_per_stage_and_item() {
+    let _alone = TRACING.write().unwrap_or_else(PoisonError::into_inner);
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("tempdir: {e}"));
     let path = dir.path().join("trace.json");
     let options = TracingOptions {
