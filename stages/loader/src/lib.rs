@@ -12,6 +12,7 @@
 
 mod clean;
 mod error;
+pub mod ground_truth;
 mod obj;
 mod off;
 mod ply;
