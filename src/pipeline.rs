@@ -287,19 +287,21 @@ pub fn run(
         let key = bytes
             .as_ref()
             .map_or_else(|_| String::new(), |b| resume_key(b, &parameters));
-        if !options.force && bytes.is_ok() {
-            if let Some(summary) = existing_summary(&options.out, &id).filter(|s| s.key == key) {
-                cached
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .push(MeshOutcome {
-                        id,
-                        source: path,
-                        status: MeshStatus::Cached,
-                        summary: Some(summary),
-                    });
-                return None;
-            }
+        let earlier = (!options.force && bytes.is_ok())
+            .then(|| existing_summary(&options.out, &id))
+            .flatten()
+            .filter(|s| s.key == key);
+        if let Some(summary) = earlier {
+            cached
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(MeshOutcome {
+                    id,
+                    source: path,
+                    status: MeshStatus::Cached,
+                    summary: Some(summary),
+                });
+            return None;
         }
         Some(Envelope::new(
             id,
