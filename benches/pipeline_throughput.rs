@@ -61,4 +61,13 @@ fn main() {
         );
         println!("{}", median.table());
     }
+    println!("peak resident memory of the whole bench: {}", peak_rss());
+}
+
+/// `VmHWM` from /proc (Linux), the process's peak resident set size.
+fn peak_rss() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).map(|l| l["VmHWM:".len()..].trim().to_string()))
+        .unwrap_or_else(|| "unknown".into())
 }
