@@ -254,10 +254,14 @@ pub fn run(
     let parameters = parameters_json(options);
     let cached: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
     let discovery_failures: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
-    let eigen_threads =
-        options.jobs.unwrap_or(usize::MAX).saturating_sub(2).max(1) / options.workers.eigen.max(1);
+    // Numerics threads inside one eigensolve: the cores (or `jobs`) shared among the eigen
+    // workers, so stages and faer's pool do not oversubscribe the machine.
+    let cores = options
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let eigen_threads = (cores / options.workers.eigen.max(1)).max(1);
     let eigen_par = if eigen_threads > 1 {
-        Par::rayon(eigen_threads.min(16))
+        Par::rayon(eigen_threads)
     } else {
         Par::Seq
     };
