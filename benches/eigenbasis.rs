@@ -32,7 +32,7 @@ fn meshes() -> Vec<(String, PathBuf)> {
 }
 
 fn bench(c: &mut Criterion) {
-    let par = Par::rayon(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let par = Par::Seq;
     for (name, path) in meshes() {
         let mesh = load_mesh(&path).expect("shared mesh loads");
         c.benchmark_group("load")

@@ -27,9 +27,11 @@ struct Cli {
     /// Write a Chrome/Perfetto trace of every stage span to FILE (open in ui.perfetto.dev).
     #[arg(long, value_name = "FILE", global = true)]
     trace_chrome: Option<PathBuf>,
-    /// Threads for the numerics (default: all cores).
-    #[arg(long, global = true)]
-    threads: Option<usize>,
+    /// Threads inside one mesh's numerics (`eigen`, `demo`). Default 1: on a quiet 2-core
+    /// machine two threads gained under 10 %, on a shared one they lost up to 7× to spinning
+    /// workers. `run` gets its parallelism from several meshes at once instead.
+    #[arg(long, global = true, default_value_t = 1)]
+    threads: usize,
     #[command(subcommand)]
     command: Command,
 }
@@ -166,9 +168,7 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let threads = cli
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = cli.threads;
     let par = if threads > 1 {
         Par::rayon(threads)
     } else {
@@ -476,14 +476,23 @@ fn run_command(
         failures.len(),
         table.display()
     );
-    if failures.is_empty() {
-        return Ok(ExitCode::SUCCESS);
+    if !failures.is_empty() {
+        eprintln!("failed meshes:");
+        for failure in &failures {
+            eprintln!("  {}", describe(failure));
+        }
     }
-    eprintln!("failed meshes:");
-    for failure in failures {
-        eprintln!("  {}", describe(failure));
+    if result.report.cancelled {
+        eprintln!(
+            "interrupted: the meshes not started were left for the next run (same command resumes)"
+        );
+        return Ok(ExitCode::from(130));
     }
-    Ok(ExitCode::FAILURE)
+    Ok(if failures.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 /// One line about a finished mesh.

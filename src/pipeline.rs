@@ -254,17 +254,10 @@ pub fn run(
     let parameters = parameters_json(options);
     let cached: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
     let discovery_failures: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
-    // Numerics threads inside one eigensolve: the cores (or `jobs`) shared among the eigen
-    // workers, so stages and faer's pool do not oversubscribe the machine.
-    let cores = options
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let eigen_threads = (cores / options.workers.eigen.max(1)).max(1);
-    let eigen_par = if eigen_threads > 1 {
-        Par::rayon(eigen_threads)
-    } else {
-        Par::Seq
-    };
+    // One thread per eigensolve: the pipeline's parallelism is several meshes at once (one
+    // eigen worker per core by default). faer's threaded kernels gained under 10 % on a quiet
+    // machine and lost up to 7x when the cores were shared with other work.
+    let eigen_par = Par::Seq;
 
     let source = discover(options.inputs.clone()).filter_map(|found| {
         let input = match found {

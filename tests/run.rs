@@ -195,3 +195,51 @@ fn a_killed_run_restarts_without_duplicates_or_partial_files() {
         temporaries(out.path())
     );
 }
+
+#[test]
+fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let command = || {
+        let mut c = diffsym();
+        c.arg("run")
+            .arg(data.join("shrec16"))
+            .arg("--out")
+            .arg(out.path())
+            .args(["--no-cache", "-k", "60"]);
+        c
+    };
+    let child = command()
+        .args(["--workers", "eigen=1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while summaries(out.path()).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let interrupt = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(interrupt.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "an interrupted run says so: {stderr}"
+    );
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    let finished = summaries(out.path()).len();
+    assert!(
+        (1..15).contains(&finished),
+        "stopped early after draining: {finished}"
+    );
+    assert!(temporaries(out.path()).is_empty(), "nothing half-written");
+    let resumed = command().output().unwrap();
+    assert!(resumed.status.success());
+    assert!(String::from_utf8_lossy(&resumed.stdout).contains(&format!("{finished} cached")));
+    assert_eq!(summaries(out.path()).len(), 15);
+}
