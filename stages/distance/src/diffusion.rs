@@ -17,9 +17,14 @@ use faer::MatRef;
 
 use crate::{DistanceError, SurfacePoint};
 
+/// Terms of eq. 4 lighter than this (e^{-λ_i t}, relative to the first, ≈ 1) are dropped.
+pub const NEGLIGIBLE: f64 = 1e-6;
+
 /// Diffusion times of the embedding. `Default` is the project's measured choice (README,
-/// "Choosing t"): t = 0.002 (local, robust to glue) together with 0.02 (global), as one
-/// multi-scale metric.
+/// "Coarse symmetries"): t = 0.002 (local, robust to glue: DESIGN.md §3), 0.05 and 0.2
+/// (global: at 0.002 alone d_t saturates beyond a geodesic distance of about √(8t) ≈ 0.13,
+/// so distances between far-apart representatives all look alike), as one multi-scale
+/// metric.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiffusionParams {
     /// Diffusion times t, dimensionless (unit-area mesh); at least one, all positive.
@@ -29,7 +34,7 @@ pub struct DiffusionParams {
 impl Default for DiffusionParams {
     fn default() -> Self {
         Self {
-            times: vec![0.002, 0.02],
+            times: vec![0.002, 0.05, 0.2],
         }
     }
 }
@@ -106,21 +111,24 @@ impl DiffusionEmbedding {
                 }
             })
             .collect();
-        let per_scale = k - 1;
-        let dimension = per_scale * count;
-        let factors: Vec<f64> = scales
+        // Coordinates (scale, eigenpair) with their factors; terms whose e^{-λ_i t} is below
+        // NEGLIGIBLE are left out (at large t most are), which changes no distance by more
+        // than that relative weight and keeps the dot products short.
+        let columns: Vec<(usize, f64)> = scales
             .iter()
-            .flat_map(|s| values[1..].iter().map(move |l| s.weight * (-l * s.t).exp()))
+            .flat_map(|s| {
+                (1..k)
+                    .map(move |i| (i, (-values[i] * s.t).exp()))
+                    .filter(|&(i, decay)| i == 1 || decay >= NEGLIGIBLE)
+                    .map(move |(i, decay)| (i, s.weight * decay))
+            })
             .collect();
+        let dimension = columns.len();
         let mut coordinates = vec![0.0; n * dimension];
-        for (s, _) in scales.iter().enumerate() {
-            for i in 1..k {
-                let column = vectors.col(i);
-                let c = s * per_scale + i - 1;
-                let f = factors[c];
-                for v in 0..n {
-                    coordinates[v * dimension + c] = f * column[v];
-                }
+        for (c, &(i, f)) in columns.iter().enumerate() {
+            let column = vectors.col(i);
+            for v in 0..n {
+                coordinates[v * dimension + c] = f * column[v];
             }
         }
         for s in &scales {
@@ -152,7 +160,7 @@ impl DiffusionEmbedding {
         self.vertices == 0
     }
 
-    /// Length of one embedded vector: (k − 1) × number of times.
+    /// Length of one embedded vector: (k − 1) per time, less the terms below [`NEGLIGIBLE`].
     pub fn dimension(&self) -> usize {
         self.dimension
     }
@@ -270,7 +278,18 @@ mod tests {
             },
         )
         .unwrap();
-        assert_eq!(e.dimension(), 4);
+        assert_eq!(e.dimension(), 4, "no term is negligible here");
+        let far = DiffusionEmbedding::from_parts(
+            &values,
+            vectors.as_ref(),
+            &DiffusionParams { times: vec![5.0] },
+        )
+        .unwrap();
+        assert_eq!(
+            far.dimension(),
+            1,
+            "e^{{-4 × 5}} is dropped, the first term never"
+        );
         let mut expected = 0.0;
         for s in e.scales() {
             let single = DiffusionEmbedding::from_parts(

@@ -10,7 +10,10 @@
 //!   and its nearest dense neighbour, times a factor.
 //! * H_δ(x) (eq. 20) is split into ε-separated clusters (eq. 21): chains of samples at most
 //!   ε apart, ε a multiple of the dense covering radius. Each cluster is one candidate image,
-//!   represented by its member with the most similar histogram.
+//!   represented by its member with the most similar histogram; a long chain is split into
+//!   parts a few covering radii wide, each a candidate (measured on the demo figure: a chain
+//!   from a point near the symmetry plane reaches its mirror image, and one image per chain
+//!   made the reflection unreachable).
 //! * Under topological noise the histograms near a glued contact change, so a representative
 //!   may find its true partner just outside δ. Each representative therefore also keeps its
 //!   `min_clusters` most similar clusters whatever δ says (measured: see the README).
@@ -37,6 +40,9 @@ pub struct MatcherParams {
     pub min_clusters: usize,
     /// Most clusters kept per representative (the most similar ones).
     pub max_clusters: usize,
+    /// Chains longer than this many dense covering radii are split into parts, each its own
+    /// candidate (see [`candidates`]).
+    pub split_factor: f64,
 }
 
 impl Default for MatcherParams {
@@ -48,7 +54,8 @@ impl Default for MatcherParams {
             delta_quantile: 0.5,
             cluster_factor: 2.5,
             min_clusters: 4,
-            max_clusters: 8,
+            max_clusters: 12,
+            split_factor: 3.0,
         }
     }
 }
@@ -248,8 +255,38 @@ fn clusters_of(
             )),
         }
     }
-    by_root.truncate(params.max_clusters);
-    by_root.into_iter().map(|(_, c)| c).collect()
+    // A chain may run long (through the torso, or from a point near the symmetry plane to its
+    // mirror image); one image per chain would hide every other place it reaches. Each chain
+    // is split around greedy centres at least `split` apart, most similar first, and every
+    // part is a candidate.
+    let split = params.split_factor * epsilon / params.cluster_factor.max(f64::MIN_POSITIVE);
+    let mut parts: Vec<Cluster> = Vec::new();
+    let emd_of: std::collections::HashMap<u32, f64> = order.iter().map(|&(e, y)| (y, e)).collect();
+    for (_, chain) in by_root {
+        let mut centres: Vec<Cluster> = Vec::new();
+        for &y in &chain.members {
+            let nearest = centres
+                .iter_mut()
+                .map(|c| (distances.get(c.image as usize, y as usize), c))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            match nearest {
+                Some((d, c)) if d <= split => c.members.push(y),
+                _ => centres.push(Cluster {
+                    image: y,
+                    descriptor_distance: emd_of[&y],
+                    members: vec![y],
+                }),
+            }
+        }
+        parts.extend(centres);
+    }
+    parts.sort_by(|a, b| {
+        a.descriptor_distance
+            .total_cmp(&b.descriptor_distance)
+            .then(a.image.cmp(&b.image))
+    });
+    parts.truncate(params.max_clusters);
+    parts
 }
 
 fn find(parent: &mut [usize], mut x: usize) -> usize {

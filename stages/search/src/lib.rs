@@ -9,9 +9,9 @@
 //!   the full one), enumerating every assignment whose distortion is at most ε; ε is relative
 //!   to the representatives' diameter and widened (doubled, a few times) when nothing but
 //!   the identity fits. Node and time budgets stop it with a warning, never a hang.
-//! * The found maps are refined (each representative's image moved to the nearby dense
-//!   sample that lowers the distortion most), reduced to the local minima of eq. 11 under
-//!   the map distance of eq. 9, and ranked: the identity first, then by distortion.
+//! * The found maps are reduced to the local minima of eq. 11 under the map distance of
+//!   eq. 9, refined (each representative's image moved to the nearby dense sample that lowers
+//!   the distortion most) and ranked: the identity first, then by distortion.
 //! * Each kept symmetry is extended to the dense set (the coarse dense map GMDS starts
 //!   from): a dense sample goes to the sample whose distances to the matched images best
 //!   repeat its own distances to the representatives.
@@ -204,7 +204,18 @@ pub fn search(
     // Candidate images per representative; the identity is always possible.
     let options: Vec<Vec<u32>> = (0..k)
         .map(|r| {
-            let mut o: Vec<u32> = candidates.clusters[r].iter().map(|c| c.image).collect();
+            // Parts of the representative's own chain inside the eq. 10 ball around it are the
+            // identity's basin: leaving them out keeps near-identity variants from filling the
+            // enumeration (measured: on most kids they did, and only the identity remained).
+            let mut o: Vec<u32> = candidates.clusters[r]
+                .iter()
+                .map(|c| c.image)
+                .filter(|&i| {
+                    i == r as u32
+                        || distances.get(r, i as usize)
+                            > params.local_radius * sampling.sparse_radius
+                })
+                .collect();
             if !o.contains(&(r as u32)) {
                 o.insert(0, r as u32);
             }
@@ -235,11 +246,7 @@ pub fn search(
     }
     stats.epsilon = epsilon;
     stats.assignments = found.len();
-    // Refine, then keep local minima of eq. 11 under eq. 9.
-    let refine_radius = params.refine_radius * sampling.dense_radius;
-    for a in &mut found {
-        refine(distances, a, refine_radius, params.distortion);
-    }
+    // Keep the local minima of eq. 11 under eq. 9, then refine those.
     found.sort_by(|a, b| {
         a.cost
             .total_cmp(&b.cost)
@@ -259,6 +266,12 @@ pub fn search(
         .collect();
     let mut minima = minima;
     stats.local_minima = minima.len();
+    let refine_radius = params.refine_radius * sampling.dense_radius;
+    minima.truncate(params.max_ranked.max(params.max_symmetries));
+    for a in &mut minima {
+        refine(distances, a, refine_radius, params.distortion);
+    }
+    minima.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     // The identity first (it has distortion 0 and is always a local minimum).
     let identity: Vec<u32> = (0..k as u32).collect();
     minima.retain(|m| map_distance(distances, &m.images, &identity) > local_radius);
@@ -660,4 +673,134 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::coarse::{CoarseParams, coarse_symmetries};
+    use diffsym_sampler::SamplingParams;
+    use faer::Par;
+
+    /// The demo figure: positions, triangles, exact mirror map, operators, eigenbasis.
+    type Demo = (
+        Vec<[f64; 3]>,
+        Vec<[u32; 3]>,
+        Vec<u32>,
+        diffsym_laplacian::Operators,
+        diffsym_eigensolver::Eigenbasis,
+    );
+
+    fn demo() -> Demo {
+        let ((positions, triangles), mirror) = diffsym_loader::procedural::demo_figure(4);
+        let operators = diffsym_laplacian::assemble(&positions, &triangles).unwrap();
+        let basis = diffsym_eigensolver::solve(
+            &operators,
+            &diffsym_eigensolver::EigenParams {
+                count: 60,
+                ..Default::default()
+            },
+            Par::Seq,
+        )
+        .unwrap();
+        (positions, triangles, mirror, operators, basis)
+    }
+
+    #[test]
+    fn the_demo_figures_mirror_is_the_best_symmetry_and_a_reflection() {
+        let (positions, triangles, mirror, operators, basis) = demo();
+        let params = CoarseParams {
+            sampling: SamplingParams {
+                dense: 400,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let coarse = coarse_symmetries(
+            &positions,
+            &triangles,
+            &operators,
+            &basis,
+            &params,
+            Par::Seq,
+        )
+        .unwrap();
+        let symmetries = &coarse.result.symmetries;
+        assert_eq!(symmetries[0].kind, SymmetryKind::Identity);
+        assert_eq!(symmetries[0].distortion, 0.0);
+        let best = &symmetries[1];
+        assert_eq!(best.kind, SymmetryKind::Reflection, "{best:?}");
+        // The representatives land near their mirror images: most within one dense covering
+        // radius, all within three (measured: 7 of 10 exactly, the worst at 2.0 radii).
+        let embedding = coarse.cache.embedding().unwrap();
+        let radius = coarse.sampling.dense_radius;
+        let errors: Vec<f64> = best
+            .pairs
+            .iter()
+            .map(|&(vertex, image)| embedding.distance(image, mirror[vertex as usize]))
+            .collect();
+        assert!(
+            errors.iter().all(|&e| e <= 3.0 * radius),
+            "{errors:?} (radius {radius})"
+        );
+        assert!(
+            errors.iter().filter(|&&e| e <= radius).count() >= 6,
+            "{errors:?} (radius {radius})"
+        );
+        // Well below the next map, a partial swap.
+        assert!(
+            best.distortion * 3.0 < symmetries[2].distortion,
+            "{symmetries:?}"
+        );
+        assert!(best.reversed_fraction > 0.8, "{}", best.reversed_fraction);
+        assert!(coarse.result.stats.nodes_visited > 0);
+    }
+
+    #[test]
+    fn a_node_budget_stops_the_search_with_a_warning_not_a_hang() {
+        let (positions, triangles, _, operators, basis) = demo();
+        let params = CoarseParams {
+            sampling: SamplingParams {
+                dense: 200,
+                ..Default::default()
+            },
+            search: SearchParams {
+                node_budget: 5,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let coarse = coarse_symmetries(
+            &positions,
+            &triangles,
+            &operators,
+            &basis,
+            &params,
+            Par::Seq,
+        )
+        .unwrap();
+        assert_eq!(coarse.result.stats.budget_hit, Some(BudgetHit::Nodes));
+        assert!(coarse.result.stats.nodes_visited <= 5);
+        assert_eq!(coarse.result.symmetries[0].kind, SymmetryKind::Identity);
+    }
+
+    #[test]
+    fn distortion_forms_agree_on_an_isometry_and_differ_on_one_bad_pair() {
+        // Four points on a line and their reversal: an exact isometry.
+        let d = DistanceMatrix::from_values(
+            4,
+            (0..16)
+                .map(|k| ((k / 4) as f64 - (k % 4) as f64).abs())
+                .collect(),
+        );
+        let reversal = [3, 2, 1, 0];
+        assert_eq!(distortion_of(&d, &reversal, Distortion::Max), 0.0);
+        assert_eq!(distortion_of(&d, &reversal, Distortion::Rms), 0.0);
+        // Swapping only the two middle points distorts two pairs by 1 and one pair not at all.
+        let swap = [0, 2, 1, 3];
+        assert_eq!(distortion_of(&d, &swap, Distortion::Max), 1.0);
+        let rms = distortion_of(&d, &swap, Distortion::Rms);
+        assert!((rms - (4.0f64 / 6.0).sqrt()).abs() < 1e-12, "{rms}");
+        assert_eq!(map_distance(&d, &reversal, &[0, 1, 2, 3]), 3.0);
+    }
 }
