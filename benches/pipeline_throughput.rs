@@ -1,5 +1,6 @@
 //! Pipeline throughput: the ten camel poses and the fifteen SHREC'16 kids through
-//! load → laplacian → eigen (k = 100, no cache) → reporter, with 1 and with 2 eigensolver
+//! load → laplacian → eigen (k = 100, no cache) → distance → sampler → matcher → search →
+//! reporter, with 1 and with 2 eigensolver
 //! workers. Prints, per configuration, the median over `REPEATS` runs of meshes/s and the
 //! per-stage table of the median run, plus the eigensolver's aggregate core use.
 //!
@@ -29,6 +30,7 @@ fn main() {
                         count: 100,
                         ..Default::default()
                     },
+                    coarse: Default::default(),
                     cache: None,
                     force: true,
                     workers: StageWorkers {

@@ -77,6 +77,8 @@ enum Command {
         out: PathBuf,
         #[command(flatten)]
         eigen: EigenOptions,
+        #[command(flatten)]
+        coarse: CoarseOptions,
         /// Recompute meshes whose outputs already exist for the same content and parameters.
         #[arg(long)]
         force: bool,
@@ -118,6 +120,38 @@ struct EigenOptions {
     /// Do not read or write the eigenbasis cache.
     #[arg(long)]
     no_cache: bool,
+}
+
+#[derive(clap::Args)]
+struct CoarseOptions {
+    /// Metric of the symmetry search: diffusion distance (eq. 4) or surface geodesics.
+    #[arg(long, value_enum, default_value_t = Metric::Diffusion)]
+    metric: Metric,
+    /// Diffusion times t (unit-area mesh), comma-separated; several are combined.
+    #[arg(long = "t", value_delimiter = ',', value_name = "T,...")]
+    times: Vec<f64>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Metric {
+    Diffusion,
+    Geodesic,
+}
+
+impl CoarseOptions {
+    fn params(&self) -> diffsym_search::coarse::CoarseParams {
+        let mut params = diffsym_search::coarse::CoarseParams {
+            metric: match self.metric {
+                Metric::Diffusion => diffsym_distance::MetricKind::Diffusion,
+                Metric::Geodesic => diffsym_distance::MetricKind::Geodesic,
+            },
+            ..Default::default()
+        };
+        if !self.times.is_empty() {
+            params.diffusion.times = self.times.clone();
+        }
+        params
+    }
 }
 
 impl EigenOptions {
@@ -186,6 +220,7 @@ fn main() -> ExitCode {
             inputs,
             out,
             eigen,
+            coarse,
             force,
             workers,
             queue,
@@ -194,7 +229,7 @@ fn main() -> ExitCode {
         } => run_command(
             inputs,
             out,
-            &eigen,
+            (&eigen, &coarse),
             force,
             workers.as_deref(),
             queue,
@@ -379,7 +414,7 @@ fn install_interrupt_handler() -> Arc<AtomicBool> {
 fn run_command(
     inputs: Vec<PathBuf>,
     out: PathBuf,
-    eigen: &EigenOptions,
+    (eigen, coarse): (&EigenOptions, &CoarseOptions),
     force: bool,
     workers: Option<&str>,
     queue: usize,
@@ -390,6 +425,7 @@ fn run_command(
         inputs,
         out,
         eigen: eigen.params(),
+        coarse: coarse.params(),
         cache: eigen.cache(),
         force,
         workers: parse_workers(workers)?,

@@ -1,5 +1,6 @@
 //! The concrete pipeline of `diffsym run`: discovery → load → laplacian → eigen (through the
-//! cache) → reporter, on the generic [`runtime`](crate::runtime).
+//! cache) → distance → sampler → matcher → search → reporter, on the generic
+//! [`runtime`](crate::runtime).
 //!
 //! Resumable: each mesh's outputs are keyed by the BLAKE3 hash of its file's bytes and the
 //! run's parameters; a mesh whose `summary.json` carries the same key is skipped (counted as
@@ -13,16 +14,24 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use diffsym_distance::{
+    DiffusionEmbedding, DistanceCache, DistanceMatrix, HeatGeodesic, MetricKind,
+};
 use diffsym_eigensolver::EigenParams;
 use diffsym_laplacian::Operators;
 use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
+use diffsym_matcher::Candidates;
+use diffsym_sampler::Sampling;
+use diffsym_search::coarse::CoarseParams;
+use diffsym_search::{SearchResult, Surface};
 use faer::Par;
 use serde::{Deserialize, Serialize};
 
 use crate::cache::{EigenbasisCache, write_atomically};
 use crate::inputs::{MeshInput, discover};
 use crate::runtime::{
-    Envelope, Pipeline, Progress, RunReport, RuntimeConfig, SinkSpec, StageError, StageSpec,
+    Envelope, Pipeline, Progress, RunMetrics, RunReport, RuntimeConfig, SinkSpec, StageError,
+    StageSpec,
 };
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
@@ -30,7 +39,16 @@ use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 pub const SUMMARY_FORMAT: &str = "diffsym-summary-v1";
 
 /// Stage names, in pipeline order (the source row is called `source`).
-pub const STAGES: [&str; 4] = ["load", "laplacian", "eigen", "reporter"];
+pub const STAGES: [&str; 8] = [
+    "load",
+    "laplacian",
+    "eigen",
+    "distance",
+    "sampler",
+    "matcher",
+    "search",
+    "reporter",
+];
 
 /// Worker threads per stage.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -64,6 +82,8 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Eigensolver parameters.
     pub eigen: EigenParams,
+    /// Metric, sampling, matching and search parameters of the coarse symmetries.
+    pub coarse: CoarseParams,
     /// Eigenbasis cache, if any.
     pub cache: Option<EigenbasisCache>,
     /// Recompute meshes whose outputs already exist.
@@ -126,8 +146,52 @@ pub struct MeshSummary {
     pub eigenvalues: Vec<f64>,
     /// How the eigenbasis was obtained and how accurate it is.
     pub eigenbasis: EigenbasisSummary,
+    /// Approximate symmetries ranked by distortion, the identity first (eq. 11).
+    pub symmetries: Vec<SymmetrySummary>,
+    /// How the search went.
+    pub search: SearchSummary,
     /// Seconds per stage.
     pub timings: BTreeMap<String, f64>,
+}
+
+/// One symmetry in `summary.json` (DESIGN §4).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SymmetrySummary {
+    /// Rank, 0 for the identity.
+    pub id: usize,
+    /// `identity`, `reflection` (orientation-reversing) or `other`.
+    pub kind: String,
+    /// The ranking distortion over the representatives, relative to their diameter.
+    pub distortion: f64,
+    /// L∞ distortion (eq. 6) over the representatives, relative to their diameter.
+    pub max_distortion: f64,
+    /// Coarse correspondence as input vertex indices: `[vertex, image_vertex]`.
+    pub pairs: Vec<[u32; 2]>,
+    /// Whether GMDS refined it (not yet: the coarse map only).
+    pub refined: bool,
+}
+
+/// Search counters in `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SearchSummary {
+    /// Metric the search measured with.
+    pub metric: String,
+    /// Branch-and-bound nodes visited and pruned.
+    pub nodes_visited: u64,
+    /// Nodes cut by the distortion bound.
+    pub nodes_pruned: u64,
+    /// Assignments under ε found.
+    pub assignments: usize,
+    /// The ε used (relative).
+    pub epsilon: f64,
+    /// Local minima kept.
+    pub local_minima: usize,
+    /// Which budget stopped the search early, if any.
+    pub budget_hit: Option<String>,
+    /// Dense and representative sample counts.
+    pub dense_samples: usize,
+    /// Representatives.
+    pub representatives: usize,
 }
 
 /// Accuracy and provenance of a mesh's eigenbasis.
@@ -186,10 +250,34 @@ struct SolvedMesh {
     spectrum: Spectrum,
 }
 
+struct MeasuredMesh {
+    solved: SolvedMesh,
+    cache: DistanceCache,
+}
+
+struct SampledMesh {
+    measured: MeasuredMesh,
+    sampling: Sampling,
+}
+
+struct MatchedMesh {
+    solved: SolvedMesh,
+    sampling: Sampling,
+    distances: DistanceMatrix,
+    candidates: Candidates,
+}
+
+struct SymmetricMesh {
+    solved: SolvedMesh,
+    sampling: Sampling,
+    result: SearchResult,
+}
+
 /// The parameters that change a mesh's results, as recorded in its summary and hashed into
 /// its key.
-fn parameters_json(options: &RunOptions) -> serde_json::Value {
-    serde_json::json!({ "eigen": options.eigen })
+pub fn parameters_json(options: &RunOptions) -> serde_json::Value {
+    // Debug form of the coarse parameters: they change results, so they enter the key.
+    serde_json::json!({ "eigen": options.eigen, "coarse": format!("{:?}", options.coarse) })
 }
 
 /// BLAKE3 of the file's bytes, the summary format and the parameters.
@@ -249,36 +337,76 @@ pub fn run(
     mut on_mesh: impl FnMut(&MeshOutcome),
     on_start: impl FnOnce(Box<dyn Fn() -> Progress + Send + Sync>),
 ) -> std::io::Result<RunResult> {
+    let cached: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
+    let discovery_failures: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
+    let inputs = discover(options.inputs.clone()).filter_map(|found| match found {
+        Ok(input) => Some(input),
+        Err(e) => {
+            tracing::warn!(error = %e, "input skipped");
+            discovery_failures
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(MeshOutcome {
+                    id: String::new(),
+                    source: PathBuf::new(),
+                    status: MeshStatus::Failed {
+                        stage: "source".into(),
+                        reason: e.to_string(),
+                    },
+                    summary: None,
+                });
+            None
+        }
+    });
+    let mut finished = Vec::new();
+    let report = run_stream(
+        options,
+        inputs,
+        |outcome| {
+            cached
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(outcome)
+        },
+        |outcome| {
+            on_mesh(&outcome);
+            finished.push(outcome);
+        },
+        |metrics| on_start(Box::new(move || metrics.progress())),
+    )?;
+    let mut meshes = discovery_failures
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner());
+    meshes.extend(cached.into_inner().unwrap_or_else(|p| p.into_inner()));
+    meshes.extend(finished);
+    Ok(RunResult { report, meshes })
+}
+
+/// Runs the pipeline over a stream of meshes until it ends (or `options.cancel` is set),
+/// keeping nothing per mesh: the entry point of a long-lived ingest (`diffsym watch`), where
+/// `inputs` is typically a channel receiver that blocks until the next mesh arrives.
+/// `options.inputs` is ignored.
+///
+/// `on_cached` is called on the source thread for each mesh whose outputs already exist
+/// with the same key (it never enters the stages); `on_mesh` on the calling thread (the
+/// reporter) as each processed mesh finishes, done or failed; `on_start` gets the live
+/// metrics once the stages run. Returns the per-stage report of the processed meshes.
+pub fn run_stream(
+    options: &RunOptions,
+    inputs: impl Iterator<Item = MeshInput> + Send,
+    mut on_cached: impl FnMut(MeshOutcome) + Send,
+    mut on_mesh: impl FnMut(MeshOutcome),
+    on_start: impl FnOnce(Arc<RunMetrics>),
+) -> std::io::Result<RunReport> {
     std::fs::create_dir_all(&options.out)?;
     remove_stale_temporaries(&options.out);
     let parameters = parameters_json(options);
-    let cached: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
-    let discovery_failures: Mutex<Vec<MeshOutcome>> = Mutex::new(Vec::new());
     // One thread per eigensolve: the pipeline's parallelism is several meshes at once (one
     // eigen worker per core by default). faer's threaded kernels gained under 10 % on a quiet
     // machine and lost up to 7x when the cores were shared with other work.
     let eigen_par = Par::Seq;
 
-    let source = discover(options.inputs.clone()).filter_map(|found| {
-        let input = match found {
-            Ok(input) => input,
-            Err(e) => {
-                tracing::warn!(error = %e, "input skipped");
-                discovery_failures
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .push(MeshOutcome {
-                        id: String::new(),
-                        source: PathBuf::new(),
-                        status: MeshStatus::Failed {
-                            stage: "source".into(),
-                            reason: e.to_string(),
-                        },
-                        summary: None,
-                    });
-                return None;
-            }
-        };
+    let source = inputs.filter_map(|input| {
         let MeshInput { id, path } = input;
         let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()));
         let key = bytes
@@ -289,15 +417,12 @@ pub fn run(
             .flatten()
             .filter(|s| s.key == key);
         if let Some(summary) = earlier {
-            cached
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .push(MeshOutcome {
-                    id,
-                    source: path,
-                    status: MeshStatus::Cached,
-                    summary: Some(summary),
-                });
+            on_cached(MeshOutcome {
+                id,
+                source: path,
+                status: MeshStatus::Cached,
+                summary: Some(summary),
+            });
             return None;
         }
         Some(Envelope::new(
@@ -317,7 +442,6 @@ pub fn run(
             .workers(workers)
             .capacity(options.queue)
     };
-    let mut finished = Vec::new();
     let pipeline = Pipeline::new(config).source(source).stage(
         stage("load", options.workers.load),
         |file: MeshFile| {
@@ -359,30 +483,91 @@ pub fn run(
                 })
             },
         )
+        .stage(stage("distance", 1), |s: SolvedMesh| {
+            let coarse = &options.coarse;
+            let cache = match coarse.metric {
+                MetricKind::Diffusion => DistanceCache::diffusion(
+                    DiffusionEmbedding::new(&s.spectrum.basis, &coarse.diffusion)?,
+                    &coarse.cache,
+                ),
+                MetricKind::Geodesic => DistanceCache::geodesic(
+                    HeatGeodesic::new(
+                        &s.mesh.positions,
+                        &s.mesh.triangles,
+                        &s.spectrum.operators,
+                        &coarse.heat,
+                        Par::Seq,
+                    )?,
+                    &coarse.cache,
+                ),
+            };
+            Ok::<_, StageError>(MeasuredMesh { solved: s, cache })
+        })
+        .stage(stage("sampler", 1), |mut m: MeasuredMesh| {
+            let sampling = diffsym_sampler::farthest_point_sampling(
+                &mut m.cache,
+                &m.solved.spectrum.operators.mass,
+                &options.coarse.sampling,
+            )?;
+            Ok::<_, StageError>(SampledMesh {
+                measured: m,
+                sampling,
+            })
+        })
+        .stage(stage("matcher", 1), |s: SampledMesh| {
+            let SampledMesh {
+                measured: MeasuredMesh { solved, mut cache },
+                sampling,
+            } = s;
+            let distances = cache.matrix(&sampling.points);
+            let candidates =
+                diffsym_matcher::candidates(&distances, &sampling, &options.coarse.matcher);
+            Ok::<_, StageError>(MatchedMesh {
+                solved,
+                sampling,
+                distances,
+                candidates,
+            })
+        })
+        .stage(stage("search", 1), |m: MatchedMesh| {
+            let surface = Surface {
+                positions: &m.solved.mesh.positions,
+                triangles: &m.solved.mesh.triangles,
+            };
+            let result = diffsym_search::search(
+                &m.distances,
+                &m.sampling,
+                &m.candidates,
+                surface,
+                &options.coarse.search,
+            );
+            Ok::<_, StageError>(SymmetricMesh {
+                solved: m.solved,
+                sampling: m.sampling,
+                result,
+            })
+        })
         .sink(
             SinkSpec::new("reporter").capacity(options.queue),
-            |envelope: Envelope<SolvedMesh>| {
-                let outcome = report(&options.out, &parameters, envelope);
-                on_mesh(&outcome);
-                finished.push(outcome);
+            |envelope: Envelope<SymmetricMesh>| {
+                on_mesh(report(
+                    &options.out,
+                    &parameters,
+                    options.coarse.metric,
+                    envelope,
+                ));
             },
         );
-    let metrics = run.metrics();
-    on_start(Box::new(move || metrics.progress()));
-    let report = run.wait();
-    let mut meshes = discovery_failures
-        .into_inner()
-        .unwrap_or_else(|p| p.into_inner());
-    meshes.extend(cached.into_inner().unwrap_or_else(|p| p.into_inner()));
-    meshes.extend(finished);
-    Ok(RunResult { report, meshes })
+    on_start(run.metrics());
+    Ok(run.wait())
 }
 
 /// The reporter: writes `summary.json` for a healthy mesh, describes a failed one.
 fn report(
     out: &Path,
     parameters: &serde_json::Value,
-    envelope: Envelope<SolvedMesh>,
+    metric: MetricKind,
+    envelope: Envelope<SymmetricMesh>,
 ) -> MeshOutcome {
     let start = Instant::now();
     let mut timings: BTreeMap<String, f64> = envelope.timings.iter().cloned().collect();
@@ -400,11 +585,44 @@ fn report(
             };
         }
     };
-    let SolvedMesh {
-        mesh,
-        key,
-        spectrum,
+    let SymmetricMesh {
+        solved: SolvedMesh {
+            mesh,
+            key,
+            spectrum,
+        },
+        sampling,
+        result,
     } = solved;
+    let to_input = |v: u32| mesh.vertex_to_input.get(v as usize).copied().unwrap_or(v);
+    let symmetries = result
+        .symmetries
+        .iter()
+        .map(|s| SymmetrySummary {
+            id: s.id,
+            kind: s.kind.as_str().to_string(),
+            distortion: s.distortion,
+            max_distortion: s.max_distortion,
+            pairs: s
+                .pairs
+                .iter()
+                .map(|&(a, b)| [to_input(a), to_input(b)])
+                .collect(),
+            refined: false,
+        })
+        .collect();
+    let stats = &result.stats;
+    let search = SearchSummary {
+        metric: metric.to_string(),
+        nodes_visited: stats.nodes_visited,
+        nodes_pruned: stats.nodes_pruned,
+        assignments: stats.assignments,
+        epsilon: stats.epsilon,
+        local_minima: stats.local_minima,
+        budget_hit: stats.budget_hit.map(|b| format!("{b:?}")),
+        dense_samples: sampling.points.len(),
+        representatives: sampling.sparse,
+    };
     let basis = &spectrum.basis;
     let mut summary = MeshSummary {
         format: SUMMARY_FORMAT.into(),
@@ -416,6 +634,8 @@ fn report(
         report: mesh.report.clone(),
         parameters: parameters.clone(),
         eigenvalues: basis.values.clone(),
+        symmetries,
+        search,
         eigenbasis: EigenbasisSummary {
             worst_residual: basis.residuals.iter().cloned().fold(0.0, f64::max),
             orthonormality_error: basis.orthonormality_error,
