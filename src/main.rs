@@ -582,10 +582,54 @@ fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
     println!(
         "known reflection: eigenfunctions 1-19 are even or odd under it to {worst_parity:.1e} (relative)"
     );
+    // The coarse symmetries, and how close the best non-identity one comes to the known mirror.
+    let coarse = diffsym_search::coarse::coarse_symmetries(
+        &mesh.positions,
+        &mesh.triangles,
+        &spectrum.operators,
+        &spectrum.basis,
+        &Default::default(),
+        par,
+    )?;
+    let scale = spectrum.operators.input_area.sqrt();
+    let mut symmetries = Vec::new();
+    for symmetry in &coarse.result.symmetries {
+        // Mean distance of each image from the true mirror image, relative to sqrt(area).
+        let mirror_error = symmetry
+            .pairs
+            .iter()
+            .map(|&(v, image)| {
+                let (p, q) = (
+                    mesh.positions[image as usize],
+                    mesh.positions[mirror[v as usize] as usize],
+                );
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+                    / scale
+            })
+            .sum::<f64>()
+            / symmetry.pairs.len().max(1) as f64;
+        println!(
+            "symmetry {}: {:<10} distortion {:.4}  (L∞ {:.4})  mean distance of images from the true mirror images {:.3}·√area",
+            symmetry.id,
+            symmetry.kind.as_str(),
+            symmetry.distortion,
+            symmetry.max_distortion,
+            mirror_error
+        );
+        symmetries.push(serde_json::json!({
+            "id": symmetry.id,
+            "kind": symmetry.kind.as_str(),
+            "distortion": symmetry.distortion,
+            "max_distortion": symmetry.max_distortion,
+            "pairs": symmetry.pairs,
+            "mirror_error": mirror_error,
+        }));
+    }
     let summary = out.join("summary.json");
     let mut json = spectrum_json(&mesh, &spectrum);
     json["report"] = serde_json::to_value(&mesh.report)?;
     json["reflection_parity_error"] = worst_parity.into();
+    json["symmetries"] = symmetries.into();
     write_atomically(&summary, |f| {
         serde_json::to_writer_pretty(std::io::BufWriter::new(f), &json)
             .map_err(std::io::Error::other)

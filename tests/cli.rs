@@ -13,7 +13,7 @@ fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity(
     let out = tempfile::tempdir().unwrap();
     let cache = tempfile::tempdir().unwrap();
     let status = diffsym()
-        .args(["demo", "-k", "30", "--out"])
+        .args(["demo", "--out"])
         .arg(out.path())
         .arg("--cache")
         .arg(cache.path())
@@ -26,12 +26,23 @@ fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity(
     );
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 30);
+    assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 100);
     assert!(summary["reflection_parity_error"].as_f64().unwrap() < 1e-6);
+    // The best non-identity coarse symmetry is the figure's mirror: its images lie within
+    // 0.05·√area of the true mirror images on average (the identity's lie ~0.4 away).
+    let symmetries = summary["symmetries"].as_array().unwrap();
+    assert_eq!(symmetries[0]["kind"], "identity");
+    assert_eq!(symmetries[1]["kind"], "reflection");
+    assert!(
+        symmetries[1]["mirror_error"].as_f64().unwrap() < 0.05,
+        "{}",
+        symmetries[1]
+    );
+    assert!(symmetries[0]["mirror_error"].as_f64().unwrap() > 0.2);
     assert!(out.path().join("demo-figure.off").exists());
     // Second run: served by the cache.
     let again = diffsym()
-        .args(["demo", "-k", "30", "--out"])
+        .args(["demo", "--out"])
         .arg(out.path())
         .arg("--cache")
         .arg(cache.path())
