@@ -13,6 +13,8 @@
 //!   envelopes, per-stage metrics and tracing. It knows items and stages, never geometry.
 //! - [`pipeline`]: the concrete `diffsym run` pipeline on the runtime: load → laplacian →
 //!   eigen (through the cache) → reporter, resumable by content key.
+//! - [`watch`]: the `diffsym watch` ingest daemon: notify + rescan intake, stability rule,
+//!   fsync'd journal, HTTP `/healthz` `/status` `/metrics`, feeding [`pipeline::run_stream`].
 //! - `src/main.rs`: the `diffsym` command line.
 
 pub mod cache;
@@ -20,3 +22,4 @@ pub mod inputs;
 pub mod pipeline;
 pub mod runtime;
 pub mod spectrum;
+pub mod watch;

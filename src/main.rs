@@ -96,6 +96,34 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         metrics: Option<PathBuf>,
     },
+    /// Watch a folder (recursively) and stream every new or changed mesh through the run
+    /// pipeline into OUT, journaled in OUT/journal.jsonl; HTTP /healthz, /status, /metrics.
+    Watch {
+        /// The folder to watch.
+        dir: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// HTTP address of the endpoints (loopback by default).
+        #[arg(long, default_value = "127.0.0.1:9187")]
+        listen: std::net::SocketAddr,
+        #[command(flatten)]
+        eigen: EigenOptions,
+        #[command(flatten)]
+        coarse: CoarseOptions,
+        /// A file is read once its size and mtime are unchanged for this many milliseconds.
+        #[arg(long, default_value_t = 1000)]
+        settle_ms: u64,
+        /// Milliseconds between full rescans of DIR (a complement to file-system events).
+        #[arg(long, default_value_t = 30_000)]
+        rescan_ms: u64,
+        /// Worker threads per stage, as for `run`.
+        #[arg(long, value_name = "STAGE=N,...")]
+        workers: Option<String>,
+        /// Cap on worker threads in total.
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Run every stage on the built-in demo figure (a shape with a known reflection).
     Demo {
         /// Where to write the demo mesh and its summary.
@@ -237,6 +265,38 @@ fn main() -> ExitCode {
             metrics.as_deref(),
         ),
         Command::Demo { out, eigen } => demo(&out, &eigen, par),
+        Command::Watch {
+            dir,
+            out,
+            listen,
+            eigen,
+            coarse,
+            settle_ms,
+            rescan_ms,
+            workers,
+            jobs,
+        } => parse_workers(workers.as_deref()).and_then(|workers| {
+            let run = RunOptions {
+                inputs: Vec::new(),
+                out,
+                eigen: eigen.params(),
+                coarse: coarse.params(),
+                cache: eigen.cache(),
+                force: false,
+                workers,
+                queue: DEFAULT_CAPACITY,
+                jobs,
+                cancel: None,
+            };
+            diffsym::watch::watch(diffsym::watch::WatchOptions {
+                dir,
+                run,
+                listen,
+                settle: std::time::Duration::from_millis(settle_ms),
+                rescan: std::time::Duration::from_millis(rescan_ms),
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }),
     };
     match result {
         Ok(code) => code,

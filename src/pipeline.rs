@@ -280,8 +280,9 @@ pub fn parameters_json(options: &RunOptions) -> serde_json::Value {
     serde_json::json!({ "eigen": options.eigen, "coarse": format!("{:?}", options.coarse) })
 }
 
-/// BLAKE3 of the file's bytes, the summary format and the parameters.
-fn resume_key(bytes: &[u8], parameters: &serde_json::Value) -> String {
+/// BLAKE3 of the file's bytes, the summary format and the parameters: the key a mesh's
+/// `summary.json` carries.
+pub fn resume_key(bytes: &[u8], parameters: &serde_json::Value) -> String {
     let mut hasher = blake3::Hasher::new();
     hasher.update(SUMMARY_FORMAT.as_bytes());
     hasher.update(parameters.to_string().as_bytes());
