@@ -16,15 +16,11 @@
 //! t = h² 23 % off on TOSCA cat0 and 78 % on michael1, where ~8 % of the edges are not
 //! Delaunay; 10 h² brings both to ~1.5 %.
 
+use diffsym_eigensolver::CholeskyFactor;
+use diffsym_laplacian::vec3::{cross, dot, norm, sub};
 use diffsym_laplacian::{Operators, SparseMatrix};
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::Triplet;
-use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
-    factorize_symbolic_cholesky,
-};
-use faer::{Conj, Mat, MatMut, Par, Side};
+use faer::{Mat, Par};
 
 use crate::DistanceError;
 
@@ -51,54 +47,9 @@ impl Default for HeatParams {
     }
 }
 
-/// A sparse Cholesky factor and what solving with it needs.
-#[derive(Debug)]
-struct Factor {
-    symbolic: SymbolicCholesky<usize>,
-    values: Vec<f64>,
-}
-
-impl Factor {
-    fn new(matrix: &SparseMatrix, par: Par) -> Result<Self, DistanceError> {
-        let fail = |e: String| DistanceError::Factorization(e);
-        let symbolic = factorize_symbolic_cholesky(
-            matrix.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        )
-        .map_err(|e| fail(format!("{e:?}")))?;
-        let mut values = vec![0.0; symbolic.len_val()];
-        let mut buffer = MemBuffer::try_new(
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-        )
-        .map_err(|e| fail(format!("{e:?}")))?;
-        symbolic
-            .factorize_numeric_llt::<f64>(
-                &mut values,
-                matrix.as_ref(),
-                Side::Lower,
-                LltRegularization::default(),
-                par,
-                MemStack::new(&mut buffer),
-                Default::default(),
-            )
-            .map_err(|e| fail(format!("{e:?}")))?;
-        Ok(Self { symbolic, values })
-    }
-
-    fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
-        let mut scratch = MemBuffer::new(
-            self.symbolic
-                .solve_in_place_scratch::<f64>(rhs.ncols(), Par::Seq),
-        );
-        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
-            Conj::No,
-            rhs,
-            Par::Seq,
-            MemStack::new(&mut scratch),
-        );
-    }
+/// Factors a heat-method system with the eigensolver's Cholesky.
+fn factor(matrix: &SparseMatrix, par: Par) -> Result<CholeskyFactor, DistanceError> {
+    CholeskyFactor::new(matrix, par).map_err(|e| DistanceError::Factorization(e.to_string()))
 }
 
 /// Per triangle: the data the gradient and divergence steps reuse for every source.
@@ -117,8 +68,8 @@ struct TriangleFrame {
 /// Heat-method geodesic distances on one unit-area mesh, both factorisations done.
 #[derive(Debug)]
 pub struct HeatGeodesic {
-    heat: Factor,
-    poisson: Factor,
+    heat: CholeskyFactor,
+    poisson: CholeskyFactor,
     frames: Vec<TriangleFrame>,
     mass: Vec<f64>,
     /// One-ring of every vertex with the edge lengths: `ring_start[v]..ring_start[v+1]`
@@ -188,13 +139,13 @@ impl HeatGeodesic {
         // Interior edges are counted twice, boundary edges once: close enough for a length scale.
         let mean_edge = edge_sum / (3 * triangles.len()) as f64;
         let time = params.time_factor * mean_edge * mean_edge;
-        let heat = Factor::new(
+        let heat = factor(
             &combine(&operators.stiffness, &operators.mass, time, 1.0)?,
             par,
         )?;
         // L is singular (constants); a tiny mass shift makes it definite without moving φ
         // beyond the constant that step (5) removes.
-        let poisson = Factor::new(
+        let poisson = factor(
             &combine(&operators.stiffness, &operators.mass, 1.0, 1e-9)?,
             par,
         )?;
@@ -370,26 +321,6 @@ fn combine(
     }
     SparseMatrix::try_new_from_triplets(mass.len(), mass.len(), &triplets)
         .map_err(|e| DistanceError::Factorization(format!("{e:?}")))
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
 }
 
 #[cfg(test)]

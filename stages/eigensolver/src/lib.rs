@@ -234,12 +234,72 @@ fn dense_standard_form(operators: &Operators, sqrt_mass: &[f64], count: usize) -
     Mat::from_fn(n, count, |i, j| u[(i, j)])
 }
 
+/// A sparse Cholesky factor LLᵀ of a symmetric positive definite matrix (faer's supernodal
+/// factorisation after AMD ordering), solved against blocks of right-hand sides. The
+/// eigensolver's shift-invert and the heat-method geodesics both factor once and solve often.
+#[derive(Debug)]
+pub struct CholeskyFactor {
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+}
+
+/// Why a matrix could not be factored (not positive definite, or out of memory).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CholeskyError(String);
+
+impl CholeskyFactor {
+    /// Factors `matrix` (both triangles stored; the lower one is read).
+    pub fn new(matrix: &SparseMatrix, par: Par) -> Result<Self, CholeskyError> {
+        let fail = |e: &dyn std::fmt::Debug| CholeskyError(format!("{e:?}"));
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| fail(&e))?;
+        let mut values = vec![0.0; symbolic.len_val()];
+        let mut buffer = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|e| fail(&e))?;
+        symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut values,
+                matrix.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                par,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            )
+            .map_err(|e| fail(&e))?;
+        Ok(Self { symbolic, values })
+    }
+
+    /// Nonzeros of the factor.
+    pub fn nonzeros(&self) -> usize {
+        self.values.len()
+    }
+
+    /// rhs ← A⁻¹ rhs, for any number of columns. Sequential on purpose: faer's parallel
+    /// supernodal solve spends far more in task hand-offs than it saves on narrow blocks
+    /// (measured 12× slower on a 10k-vertex mesh).
+    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
+        let mut scratch = MemBuffer::new(
+            self.symbolic
+                .solve_in_place_scratch::<f64>(rhs.ncols(), Par::Seq),
+        );
+        faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.values)
+            .solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut scratch));
+    }
+}
+
 /// The shift-inverted operator C = A^{1/2} (L − σA)^{-1} A^{1/2}, applied to blocks.
 struct ShiftInvert<'a> {
-    symbolic: SymbolicCholesky<usize>,
-    factor: Vec<f64>,
+    factor: CholeskyFactor,
     sqrt_mass: &'a [f64],
-    scratch: MemBuffer,
 }
 
 impl<'a> ShiftInvert<'a> {
@@ -247,43 +307,14 @@ impl<'a> ShiftInvert<'a> {
         operators: &Operators,
         sqrt_mass: &'a [f64],
         shift: f64,
-        block_size: usize,
         par: Par,
     ) -> Result<Self, EigenError> {
-        let fail = |reason: String| EigenError::Factorization { shift, reason };
         let shifted = shifted_matrix(&operators.stiffness, &operators.mass, shift);
-        let symbolic = factorize_symbolic_cholesky(
-            shifted.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        )
-        .map_err(|e| fail(format!("{e:?}")))?;
-        let mut factor = vec![0.0; symbolic.len_val()];
-        let mut buffer = MemBuffer::try_new(
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-        )
-        .map_err(|e| fail(format!("{e:?}")))?;
-        symbolic
-            .factorize_numeric_llt::<f64>(
-                &mut factor,
-                shifted.as_ref(),
-                Side::Lower,
-                LltRegularization::default(),
-                par,
-                MemStack::new(&mut buffer),
-                Default::default(),
-            )
-            .map_err(|e| fail(format!("{e:?}")))?;
-        let scratch =
-            MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(block_size, Par::Seq))
-                .map_err(|e| fail(format!("{e:?}")))?;
-        Ok(Self {
-            symbolic,
-            factor,
-            sqrt_mass,
-            scratch,
-        })
+        let factor = CholeskyFactor::new(&shifted, par).map_err(|e| EigenError::Factorization {
+            shift,
+            reason: e.to_string(),
+        })?;
+        Ok(Self { factor, sqrt_mass })
     }
 
     /// block ← C · block.
@@ -294,15 +325,7 @@ impl<'a> ShiftInvert<'a> {
                 block[(i, j)] *= self.sqrt_mass[i];
             }
         }
-        // Sequential on purpose: faer's parallel supernodal solve spends far more in task
-        // hand-offs than it saves on these narrow blocks (measured 12× slower on 10k vertices).
-        faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.factor)
-            .solve_in_place_with_conj(
-                Conj::No,
-                block.rb_mut(),
-                Par::Seq,
-                MemStack::new(&mut self.scratch),
-            );
+        self.factor.solve_in_place(block.rb_mut());
         for j in 0..block.ncols() {
             for i in 0..n {
                 block[(i, j)] *= self.sqrt_mass[i];
@@ -342,10 +365,10 @@ fn krylov_schur(
     .min(n / 4)
     .max(1);
     let factor_start = Instant::now();
-    let mut op = ShiftInvert::new(operators, sqrt_mass, params.shift, b, par)?;
+    let mut op = ShiftInvert::new(operators, sqrt_mass, params.shift, par)?;
     let mut stats = SolveStats {
         factor_seconds: factor_start.elapsed().as_secs_f64(),
-        factor_nonzeros: op.factor.len(),
+        factor_nonzeros: op.factor.nonzeros(),
         ..Default::default()
     };
     // Basis size: about twice the wanted count, as ARPACK's default, and room for blocks.

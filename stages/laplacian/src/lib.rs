@@ -14,6 +14,39 @@
 use std::io::Write;
 
 use faer::sparse::{SparseColMat, Triplet};
+use vec3::{cross, dot, norm, norm2, sub};
+
+/// Arithmetic on `[f64; 3]` points and vectors, shared by the stages that do geometry.
+pub mod vec3 {
+    /// a − b.
+    pub fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    }
+
+    /// a · b.
+    pub fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    }
+
+    /// a × b.
+    pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    }
+
+    /// |a|².
+    pub fn norm2(a: [f64; 3]) -> f64 {
+        dot(a, a)
+    }
+
+    /// |a|.
+    pub fn norm(a: [f64; 3]) -> f64 {
+        norm2(a).sqrt()
+    }
+}
 
 /// Sparse matrix type of the project: faer CSC with `usize` indices.
 pub type SparseMatrix = SparseColMat<usize, f64>;
@@ -224,30 +257,6 @@ fn write_matrix_market(
         writeln!(out, "{} {} {v:e}", i + 1, j + 1)?;
     }
     Ok(())
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn norm2(a: [f64; 3]) -> f64 {
-    dot(a, a)
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    norm2(a).sqrt()
 }
 
 #[cfg(test)]

@@ -27,6 +27,7 @@
 
 pub mod coarse;
 
+use diffsym_laplacian::vec3::{cross, dot, sub};
 use std::time::{Duration, Instant};
 
 use diffsym_distance::DistanceMatrix;
@@ -657,22 +658,6 @@ fn reversed_fraction(
     } else {
         reversed as f64 / counted as f64
     }
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 #[cfg(test)]
