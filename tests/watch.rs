@@ -110,10 +110,13 @@ impl Daemon {
     }
 }
 
+/// Per file path: the seqs of its accepted records and the outcomes of its finished ones.
+type JournalByPath = HashMap<String, (Vec<u64>, Vec<Value>)>;
+
 /// The journal's records per path: (accepted seqs, finished outcomes), and unfinished seqs.
-fn journal(out: &Path) -> (HashMap<String, (Vec<u64>, Vec<Value>)>, Vec<u64>) {
+fn journal(out: &Path) -> (JournalByPath, Vec<u64>) {
     let text = std::fs::read_to_string(out.join("journal.jsonl")).unwrap_or_default();
-    let mut by_path: HashMap<String, (Vec<u64>, Vec<Value>)> = HashMap::new();
+    let mut by_path = JournalByPath::new();
     let mut path_of: HashMap<u64, String> = HashMap::new();
     for line in text.lines() {
         let Ok(record) = serde_json::from_str::<Value>(line) else {
@@ -283,7 +286,7 @@ fn a_kill_9_and_restart_finish_every_file_exactly_once_and_sigterm_drains() {
 
     let (by_path, unfinished) = journal(&out);
     assert!(unfinished.is_empty());
-    let by_name: HashMap<String, (Vec<u64>, Vec<Value>)> = by_path
+    let by_name: JournalByPath = by_path
         .into_iter()
         .map(|(p, v)| (file_name(&p), v))
         .collect();
