@@ -92,7 +92,7 @@ pub struct RunOptions {
     pub workers: StageWorkers,
     /// Input-channel capacity of every stage.
     pub queue: usize,
-    /// Cap on total worker threads (numerics threads included).
+    /// Cap on stage worker threads in total (each eigensolve runs on one thread).
     pub jobs: Option<usize>,
     /// Set to stop taking new meshes; in-flight ones finish.
     pub cancel: Option<Arc<AtomicBool>>,
