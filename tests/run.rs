@@ -243,3 +243,33 @@ fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
     assert!(String::from_utf8_lossy(&resumed.stdout).contains(&format!("{finished} cached")));
     assert_eq!(summaries(out.path()).len(), 15);
 }
+
+#[test]
+fn paths_on_stdin_are_a_collection_too() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let mut child = diffsym()
+        .args(["run", "-", "--no-cache", "-k", "20", "--out"])
+        .arg(out.path())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let list = format!(
+        "{}\n\n{}\n",
+        data.join("classic/bunny.off").display(),
+        data.join("classic/cow.off").display()
+    );
+    std::io::Write::write_all(child.stdin.as_mut().unwrap(), list.as_bytes()).unwrap();
+    drop(child.stdin.take());
+    let output = child.wait_with_output().unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(String::from_utf8_lossy(&output.stdout).contains("2 meshes: 2 done"));
+    assert!(out.path().join("bunny.off/summary.json").exists());
+    assert!(out.path().join("cow.off/summary.json").exists());
+}
