@@ -118,6 +118,9 @@ pub enum EigenError {
     /// L − σA could not be factorised (σ not below the spectrum, or a broken operator).
     #[error("Cholesky factorisation of L - ({shift})A failed: {reason}")]
     Factorization { shift: f64, reason: String },
+    /// A dense symmetric eigensolve (small mesh, or the projected problem) failed.
+    #[error("dense symmetric eigensolve failed: {0}")]
+    DenseFailed(String),
     /// The iteration hit its restart cap.
     #[error("eigensolver did not converge: {converged} of {count} pairs after {restarts} restarts")]
     NotConverged {
@@ -171,7 +174,7 @@ pub fn solve(
     let sqrt_mass: Vec<f64> = operators.mass.iter().map(|m| m.sqrt()).collect();
     let dense = n <= DENSE_LIMIT.max(2 * params.count + 16) && n <= 4000;
     let (pairs, mut stats) = if dense {
-        let y = dense_standard_form(operators, &sqrt_mass, params.count);
+        let y = dense_standard_form(operators, &sqrt_mass, params.count)?;
         (
             Pairs::from_standard_form(operators, &sqrt_mass, y, par),
             SolveStats {
@@ -223,15 +226,22 @@ pub fn solve(
 }
 
 /// Eigenvectors of A^{-1/2} L A^{-1/2} for small meshes, as y = A^{1/2} φ (n × count).
-fn dense_standard_form(operators: &Operators, sqrt_mass: &[f64], count: usize) -> Mat<f64> {
+fn dense_standard_form(
+    operators: &Operators,
+    sqrt_mass: &[f64],
+    count: usize,
+) -> Result<Mat<f64>, EigenError> {
     let n = operators.len();
     let l = operators.stiffness.to_dense();
     let m = Mat::from_fn(n, n, |i, j| l[(i, j)] / (sqrt_mass[i] * sqrt_mass[j]));
-    let eig = m
-        .self_adjoint_eigen(Side::Lower)
-        .expect("dense symmetric eigensolver converges");
+    let eig = m.self_adjoint_eigen(Side::Lower).map_err(dense_failure)?;
     let u = eig.U();
-    Mat::from_fn(n, count, |i, j| u[(i, j)])
+    Ok(Mat::from_fn(n, count, |i, j| u[(i, j)]))
+}
+
+/// A dense symmetric eigensolve that did not converge (only non-finite input does that).
+fn dense_failure(e: faer::linalg::evd::EvdError) -> EigenError {
+    EigenError::DenseFailed(format!("{e:?}"))
 }
 
 /// A sparse Cholesky factor LLᵀ of a symmetric positive definite matrix (faer's supernodal
@@ -429,9 +439,7 @@ fn krylov_schur(
         let h = Mat::from_fn(size, size, |i, j| {
             0.5 * (projected[(i, j)] + projected[(j, i)])
         });
-        let eig = h
-            .self_adjoint_eigen(Side::Lower)
-            .expect("dense symmetric eigensolver converges");
+        let eig = h.self_adjoint_eigen(Side::Lower).map_err(dense_failure)?;
         let theta: Vec<f64> = (0..size)
             .map(|i| eig.S().column_vector()[size - 1 - i])
             .collect();
