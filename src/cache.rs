@@ -153,16 +153,20 @@ impl EigenbasisCache {
             path: path.clone(),
             source,
         })?;
-        write_atomically(&path, |file| {
-            let mut writer = FileWriter::try_new(BufWriter::new(file), &batch.schema())
-                .map_err(std::io::Error::other)?;
-            writer.write(&batch).map_err(std::io::Error::other)?;
-            writer.finish().map_err(std::io::Error::other)?;
-            writer.into_inner().map_err(std::io::Error::other)?.flush()
-        })
-        .map_err(io)?;
+        write_arrow_file(&path, &batch).map_err(io)?;
         Ok(path)
     }
+}
+
+/// Writes one record batch as an Arrow IPC file, atomically.
+pub fn write_arrow_file(path: &Path, batch: &RecordBatch) -> std::io::Result<()> {
+    write_atomically(path, |file| {
+        let mut writer = FileWriter::try_new(BufWriter::new(file), &batch.schema())
+            .map_err(std::io::Error::other)?;
+        writer.write(batch).map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)?;
+        writer.into_inner().map_err(std::io::Error::other)?.flush()
+    })
 }
 
 /// Writes a file through `fill` under a unique temporary name beside `path`, syncs it and

@@ -14,9 +14,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use diffsym_distance::{
-    DiffusionEmbedding, DistanceCache, DistanceMatrix, HeatGeodesic, MetricKind,
-};
+use diffsym_distance::{DistanceCache, DistanceMatrix, MetricKind};
 use diffsym_eigensolver::EigenParams;
 use diffsym_laplacian::Operators;
 use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
@@ -27,7 +25,7 @@ use diffsym_search::{SearchResult, Surface};
 use faer::Par;
 use serde::{Deserialize, Serialize};
 
-use crate::cache::{EigenbasisCache, write_atomically};
+use crate::cache::{EigenbasisCache, write_arrow_file, write_atomically};
 use crate::inputs::{MeshInput, discover};
 use crate::runtime::{
     Envelope, Pipeline, Progress, RunMetrics, RunReport, RuntimeConfig, SinkSpec, StageError,
@@ -485,23 +483,14 @@ pub fn run_stream(
             },
         )
         .stage(stage("distance", 1), |s: SolvedMesh| {
-            let coarse = &options.coarse;
-            let cache = match coarse.metric {
-                MetricKind::Diffusion => DistanceCache::diffusion(
-                    DiffusionEmbedding::new(&s.spectrum.basis, &coarse.diffusion)?,
-                    &coarse.cache,
-                ),
-                MetricKind::Geodesic => DistanceCache::geodesic(
-                    HeatGeodesic::new(
-                        &s.mesh.positions,
-                        &s.mesh.triangles,
-                        &s.spectrum.operators,
-                        &coarse.heat,
-                        Par::Seq,
-                    )?,
-                    &coarse.cache,
-                ),
-            };
+            let cache = diffsym_search::coarse::distance_cache(
+                &s.mesh.positions,
+                &s.mesh.triangles,
+                &s.spectrum.operators,
+                &s.spectrum.basis,
+                &options.coarse,
+                Par::Seq,
+            )?;
             Ok::<_, StageError>(MeasuredMesh { solved: s, cache })
         })
         .stage(stage("sampler", 1), |mut m: MeasuredMesh| {
@@ -759,13 +748,6 @@ pub fn write_run_table(out: &Path, meshes: &[MeshOutcome]) -> std::io::Result<Pa
     let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
         .map_err(std::io::Error::other)?;
     let path = out.join("run.arrow");
-    write_atomically(&path, |file| {
-        let mut writer =
-            arrow_ipc::writer::FileWriter::try_new(std::io::BufWriter::new(file), &batch.schema())
-                .map_err(std::io::Error::other)?;
-        writer.write(&batch).map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)?;
-        std::io::Write::flush(&mut writer.into_inner().map_err(std::io::Error::other)?)
-    })?;
+    write_arrow_file(&path, &batch)?;
     Ok(path)
 }

@@ -76,6 +76,28 @@ pub struct Coarse {
     pub timings: CoarseTimings,
 }
 
+/// The distance stage: the metric `params.metric` names (diffusion embedding or heat-method
+/// geodesics) behind a memoising cache.
+pub fn distance_cache(
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    operators: &Operators,
+    basis: &Eigenbasis,
+    params: &CoarseParams,
+    par: Par,
+) -> Result<DistanceCache, DistanceError> {
+    Ok(match params.metric {
+        MetricKind::Diffusion => DistanceCache::diffusion(
+            DiffusionEmbedding::new(basis, &params.diffusion)?,
+            &params.cache,
+        ),
+        MetricKind::Geodesic => DistanceCache::geodesic(
+            HeatGeodesic::new(positions, triangles, operators, &params.heat, par)?,
+            &params.cache,
+        ),
+    })
+}
+
 /// Runs distance cache → sampler → matcher → search on one mesh. `positions` and
 /// `triangles` are the cleaned mesh's (positions in input units), `operators` and `basis`
 /// its Laplacian and eigenbasis.
@@ -89,16 +111,7 @@ pub fn coarse_symmetries(
 ) -> Result<Coarse, CoarseError> {
     let mut timings = CoarseTimings::default();
     let clock = Instant::now();
-    let mut cache = match params.metric {
-        MetricKind::Diffusion => DistanceCache::diffusion(
-            DiffusionEmbedding::new(basis, &params.diffusion)?,
-            &params.cache,
-        ),
-        MetricKind::Geodesic => DistanceCache::geodesic(
-            HeatGeodesic::new(positions, triangles, operators, &params.heat, par)?,
-            &params.cache,
-        ),
-    };
+    let mut cache = distance_cache(positions, triangles, operators, basis, params, par)?;
     timings.distance = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let sampling =
