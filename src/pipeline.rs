@@ -424,11 +424,10 @@ pub fn run_stream(
             });
             return None;
         }
-        Some(Envelope::new(
-            id,
-            path.clone(),
-            MeshFile { path, bytes, key },
-        ))
+        Some(
+            Envelope::new(id, path.clone(), MeshFile { path, bytes, key })
+                .with_params(parameters.clone()),
+        )
     });
 
     let config = RuntimeConfig {
