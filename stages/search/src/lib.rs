@@ -61,13 +61,16 @@ pub struct SearchParams {
     pub refine_radius: f64,
     /// Most symmetries returned (the identity included).
     pub max_symmetries: usize,
-    /// Local minima (the best by representative distortion) ranked by their extension.
+    /// Local minima (the best by representative distortion) extended to the dense set,
+    /// refined there and ranked by their dense distortion.
     pub max_ranked: usize,
-    /// Dense samples (the first ones, representatives included) a map is extended to for
-    /// ranking, its distortion there being the ranking distortion; at most the number of
-    /// representatives ranks by the representatives alone (the default: measured, ranking by
-    /// a 150-point extension found the reflection first on 3 of 7 test meshes against 4 of 7).
-    pub rank_points: usize,
+    /// At most this fraction of the representatives may stay within the eq. 10 ball of
+    /// themselves in an enumerated map: maps closer to the identity are its basin, not new
+    /// symmetries (measured: without the limit, near-identity variants filled the enumeration
+    /// and hid the reflection on david1, michael1 and most kids).
+    pub max_stationary: f64,
+    /// The dense refinement (local stress over neighbouring dense samples).
+    pub dense: DenseRefinement,
     /// Most assignments kept from the enumeration (lowest distortion first).
     pub max_assignments: usize,
     /// Most search nodes visited.
@@ -85,11 +88,69 @@ impl Default for SearchParams {
             local_radius: 1.0,
             refine_radius: 3.0,
             max_symmetries: 8,
-            max_ranked: 64,
-            rank_points: 0,
+            max_ranked: 16,
+            max_stationary: 0.6,
+            dense: DenseRefinement::default(),
             max_assignments: 4000,
             node_budget: 20_000_000,
             time_budget: Duration::from_secs(2),
+        }
+    }
+}
+
+/// The dense refinement of each candidate map on the dense samples, and the dense distortion
+/// it is ranked by. Radii are multiples of the dense covering radius.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseRefinement {
+    /// Neighbours whose distances the local distortion compares: samples within this radius.
+    pub near: f64,
+    /// Neighbours a sample's stress sums over while it moves: samples within this radius, at
+    /// most `wide_count` of them (the nearest).
+    pub wide: f64,
+    /// See `wide`.
+    pub wide_count: usize,
+    /// A sample's image moves to samples within this radius of its current image.
+    pub step: f64,
+    /// The first this many dense samples (spread over the shape: farthest-point order) also
+    /// enter every sample's stress, so a region cannot drift away from the rest.
+    pub anchors: usize,
+    /// Weight of the anchors' stress against the neighbours' (per term, after scaling both
+    /// to the same number of terms).
+    pub anchor_weight: f64,
+    /// Most Gauss-Seidel sweeps over the dense set.
+    pub sweeps: usize,
+    /// Maps are refined and ranked on the first this many dense samples (a coarser covering,
+    /// radii scaled to it), then the kept ones are carried to the whole dense set.
+    pub rank_samples: usize,
+    /// Sweeps on the whole dense set after that (step and wide radii at its own scale, half
+    /// the ranking's).
+    pub final_sweeps: usize,
+    /// Ranking cost = dense distortion × (1 + `fold_weight` × the fraction of the dense cells'
+    /// triangles in the map's minority orientation): an isometry of a connected surface keeps
+    /// or reverses orientation everywhere, so folds mark a map that is not one.
+    pub fold_weight: f64,
+    /// A refined map that keeps more than `identity_fraction` of the samples within
+    /// `identity_radius` of themselves is the identity's, not a symmetry of its own.
+    pub identity_fraction: f64,
+    /// See `identity_fraction`.
+    pub identity_radius: f64,
+}
+
+impl Default for DenseRefinement {
+    fn default() -> Self {
+        Self {
+            near: 6.0,
+            wide: 12.0,
+            wide_count: 64,
+            step: 6.0,
+            identity_radius: 2.0,
+            anchors: 40,
+            anchor_weight: 0.1,
+            sweeps: 5,
+            rank_samples: 300,
+            final_sweeps: 2,
+            identity_fraction: 0.5,
+            fold_weight: 3.0,
         }
     }
 }
@@ -124,12 +185,13 @@ pub struct Symmetry {
     pub id: usize,
     /// Identity, reflection or other.
     pub kind: SymmetryKind,
-    /// The ranking distortion ([`SearchParams::distortion`]) over the representatives (or over
-    /// the extension to [`SearchParams::rank_points`] dense samples when set), relative to the
-    /// representatives' diameter.
+    /// The ranking distortion: the dense distortion, raised by the map's folds
+    /// ([`DenseRefinement::fold_weight`]).
     pub distortion: f64,
     /// L∞ distortion (eq. 6) over the representatives, relative to their diameter.
     pub max_distortion: f64,
+    /// Mean relative distortion of neighbouring dense samples under the refined dense map.
+    pub dense_distortion: f64,
     /// Per representative, the index (into the dense set) of its image.
     pub images: Vec<u32>,
     /// Coarse sparse correspondence as cleaned-mesh vertices: (representative, image).
@@ -268,70 +330,135 @@ pub fn search(
     let mut minima = minima;
     stats.local_minima = minima.len();
     let refine_radius = params.refine_radius * sampling.dense_radius;
-    minima.truncate(params.max_ranked.max(params.max_symmetries));
+    minima.truncate(params.max_ranked.max(1));
     for a in &mut minima {
         refine(distances, a, refine_radius, params.distortion);
     }
-    minima.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    // The identity first (it has distortion 0 and is always a local minimum).
     let identity: Vec<u32> = (0..k as u32).collect();
     minima.retain(|m| map_distance(distances, &m.images, &identity) > local_radius);
-    // Rank by the distortion of each map extended to the first `rank_points` dense samples:
-    // a partial swap (one pair of limbs) distorts the representatives hardly more than the
-    // full reflection does, but cannot be extended over the body without tearing.
-    if params.rank_points > k {
-        minima.truncate(params.max_ranked.max(1));
-        let m = params.rank_points.min(distances.len());
-        for a in &mut minima {
-            let extended = extend_prefix(distances, &a.images, m);
-            a.cost = distortion_of(distances, &extended, params.distortion);
+    // Each map is extended to the dense set, refined there and ranked by its dense
+    // distortion: a partial swap (one pair of limbs exchanged, the rest fixed) distorts the
+    // representatives hardly more than the reflection does, but its dense map tears and
+    // folds where the swapped parts meet the fixed ones.
+    let n = distances.len();
+    let normals = vertex_normals(surface);
+    let coarse = Scale::prefix(
+        distances,
+        sampling,
+        params.dense.rank_samples.clamp(k.min(n), n),
+        surface.triangles,
+        &params.dense,
+    );
+    let mut ranked: Vec<Ranked> = minima
+        .iter()
+        .filter_map(|a| {
+            // Images at the ranking scale: the nearest of its samples.
+            let images: Vec<u32> = a.images.iter().map(|&i| coarse.owner[i as usize]).collect();
+            let mut map = extend(&coarse.distances, &images);
+            refine_dense(
+                &coarse.distances,
+                &coarse.hoods,
+                &params.dense,
+                &mut map,
+                params.dense.sweeps,
+            );
+            let stationary = (0..map.len())
+                .filter(|&p| {
+                    coarse.distances.get(p, map[p] as usize)
+                        <= params.dense.identity_radius * coarse.radius
+                })
+                .count();
+            if stationary as f64 > params.dense.identity_fraction * map.len() as f64 {
+                return None;
+            }
+            let dense_distortion = local_distortion(&coarse.distances, &coarse.hoods, &map);
+            let reversed_fraction =
+                reversed_fraction(&coarse.triangles, &map, &sampling.points, surface, &normals);
+            let folded = reversed_fraction.min(1.0 - reversed_fraction);
+            Some(Ranked {
+                images: map[..k].to_vec(),
+                cost: dense_distortion * (1.0 + params.dense.fold_weight * folded),
+                dense_distortion,
+                dense_map: map,
+                reversed_fraction,
+            })
+        })
+        .collect();
+    ranked.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    // Maps that refined into the same symmetry: keep the best of each.
+    let mut kept: Vec<Ranked> = Vec::new();
+    for r in ranked {
+        if !kept
+            .iter()
+            .any(|q| map_distance(distances, &q.images, &r.images) <= local_radius)
+        {
+            kept.push(r);
         }
-        minima.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     }
-    minima.insert(
+    kept.insert(
         0,
-        Assignment {
+        Ranked {
             images: identity.clone(),
             cost: 0.0,
+            dense_distortion: 0.0,
+            dense_map: (0..distances.len() as u32).collect(),
+            reversed_fraction: 0.0,
         },
     );
-    minima.truncate(params.max_symmetries.max(1));
-    let triangles = oriented_cell_triangles(sampling, surface.triangles);
-    let normals = vertex_normals(surface);
-    let symmetries = minima
+    kept.truncate(params.max_symmetries.max(1));
+    // Carry each kept map from the ranking scale to the whole dense set.
+    if coarse.distances.len() < n {
+        let fine = Scale::full(distances, sampling, surface.triangles, &params.dense);
+        for r in kept.iter_mut().skip(1) {
+            let mut map = carry(distances, &coarse, &r.dense_map);
+            refine_dense(
+                distances,
+                &fine.hoods,
+                &params.dense,
+                &mut map,
+                params.dense.final_sweeps,
+            );
+            r.reversed_fraction =
+                reversed_fraction(&fine.triangles, &map, &sampling.points, surface, &normals);
+            r.dense_distortion = local_distortion(distances, &fine.hoods, &map);
+            // The representatives settle last among the dense samples near them by their
+            // own distortion (the dense map's stress spreads their error over their
+            // neighbours).
+            let mut a = Assignment {
+                images: map[..k].to_vec(),
+                cost: 0.0,
+            };
+            refine(distances, &mut a, refine_radius, params.distortion);
+            map[..k].copy_from_slice(&a.images);
+            r.images = a.images;
+            r.dense_map = map;
+        }
+    }
+    let points = &sampling.points;
+    let symmetries = kept
         .into_iter()
         .enumerate()
-        .map(|(id, a)| {
-            let dense_map = if id == 0 {
-                (0..distances.len() as u32).collect()
-            } else {
-                extend(distances, &a.images)
-            };
-            let reversed_fraction =
-                reversed_fraction(&triangles, &dense_map, sampling, surface, &normals);
-            let kind = if id == 0 {
+        .map(|(id, r)| Symmetry {
+            id,
+            kind: if id == 0 {
                 SymmetryKind::Identity
-            } else if reversed_fraction > 0.5 {
+            } else if r.reversed_fraction > 0.5 {
                 SymmetryKind::Reflection
             } else {
                 SymmetryKind::Other
-            };
-            let points = &sampling.points;
-            Symmetry {
-                id,
-                kind,
-                distortion: a.cost / diameter,
-                max_distortion: distortion_of(distances, &a.images, Distortion::Max) / diameter,
-                pairs: a
-                    .images
-                    .iter()
-                    .enumerate()
-                    .map(|(r, &i)| (points[r], points[i as usize]))
-                    .collect(),
-                images: a.images,
-                dense_map,
-                reversed_fraction,
-            }
+            },
+            distortion: r.cost,
+            dense_distortion: r.dense_distortion,
+            max_distortion: distortion_of(distances, &r.images, Distortion::Max) / diameter,
+            pairs: r
+                .images
+                .iter()
+                .enumerate()
+                .map(|(i, &image)| (points[i], points[image as usize]))
+                .collect(),
+            images: r.images,
+            dense_map: r.dense_map,
+            reversed_fraction: r.reversed_fraction,
         })
         .collect::<Vec<Symmetry>>();
     stats.seconds = start.elapsed().as_secs_f64();
@@ -352,6 +479,253 @@ pub fn search(
         "symmetry search"
     );
     SearchResult { symmetries, stats }
+}
+
+/// A candidate map after its dense refinement.
+struct Ranked {
+    images: Vec<u32>,
+    cost: f64,
+    dense_distortion: f64,
+    dense_map: Vec<u32>,
+    reversed_fraction: f64,
+}
+
+/// Per dense sample, the samples within the near, wide and step radii of it (itself left
+/// out), nearest first.
+struct Neighbourhoods {
+    near: Vec<Vec<u32>>,
+    wide: Vec<Vec<u32>>,
+    step: Vec<Vec<u32>>,
+}
+
+impl Neighbourhoods {
+    fn new(distances: &DistanceMatrix, dense_radius: f64, params: &DenseRefinement) -> Self {
+        let n = distances.len();
+        let within = |radius: f64, most: usize| -> Vec<Vec<u32>> {
+            (0..n)
+                .map(|p| {
+                    let row = distances.row(p);
+                    let mut list: Vec<u32> = (0..n as u32)
+                        .filter(|&q| q as usize != p && row[q as usize] <= radius)
+                        .collect();
+                    list.sort_by(|&a, &b| row[a as usize].total_cmp(&row[b as usize]));
+                    list.truncate(most);
+                    list
+                })
+                .collect()
+        };
+        Self {
+            near: within(params.near * dense_radius, usize::MAX),
+            wide: within(params.wide * dense_radius, params.wide_count),
+            step: within(params.step * dense_radius, usize::MAX),
+        }
+    }
+}
+
+/// One scale of the dense refinement: samples 0..m of the dense set, their distances, the
+/// covering radius they achieve, neighbourhoods at that radius and the oriented triangles of
+/// their Voronoi cells.
+struct Scale {
+    distances: DistanceMatrix,
+    radius: f64,
+    hoods: Neighbourhoods,
+    triangles: Vec<[u32; 3]>,
+    /// Per dense sample, the nearest of the m samples.
+    owner: Vec<u32>,
+}
+
+impl Scale {
+    /// The first `m` dense samples.
+    fn prefix(
+        distances: &DistanceMatrix,
+        sampling: &Sampling,
+        m: usize,
+        triangles: &[[u32; 3]],
+        params: &DenseRefinement,
+    ) -> Self {
+        let n = distances.len();
+        let owner: Vec<u32> = (0..n)
+            .map(|p| {
+                let row = distances.row(p);
+                (0..m as u32)
+                    .min_by(|&a, &b| row[a as usize].total_cmp(&row[b as usize]))
+                    .unwrap_or(0)
+            })
+            .collect();
+        // The dense set's own covering radius plus the farthest a dense sample lies from its
+        // owner bounds how far any vertex lies from the m samples.
+        let radius = (0..n)
+            .map(|p| distances.get(p, owner[p] as usize))
+            .fold(0.0, f64::max)
+            .max(sampling.dense_radius);
+        let values = (0..m)
+            .flat_map(|i| distances.row(i)[..m].to_vec())
+            .collect();
+        let prefix = DistanceMatrix::from_values(m, values);
+        let nearest: Vec<u32> = sampling
+            .nearest
+            .iter()
+            .map(|&c| owner[c as usize])
+            .collect();
+        Self {
+            hoods: Neighbourhoods::new(&prefix, radius, params),
+            distances: prefix,
+            radius,
+            triangles: oriented_cell_triangles(&nearest, triangles),
+            owner,
+        }
+    }
+
+    /// The whole dense set, with the step and wide radii halved (the map is already close).
+    fn full(
+        distances: &DistanceMatrix,
+        sampling: &Sampling,
+        triangles: &[[u32; 3]],
+        params: &DenseRefinement,
+    ) -> Self {
+        let n = distances.len();
+        let fine = DenseRefinement {
+            step: params.step / 2.0,
+            wide: params.wide / 2.0,
+            ..params.clone()
+        };
+        Self {
+            distances: DistanceMatrix::from_values(0, Vec::new()),
+            radius: sampling.dense_radius,
+            hoods: Neighbourhoods::new(distances, sampling.dense_radius, &fine),
+            triangles: oriented_cell_triangles(&sampling.nearest, triangles),
+            owner: (0..n as u32).collect(),
+        }
+    }
+}
+
+/// Carries a map of the first m samples to the whole dense set: a sample keeps the image its
+/// owner's map implies, chosen among the samples near the owner's image by its distances to
+/// the nearest ranked samples and their images.
+fn carry(distances: &DistanceMatrix, coarse: &Scale, map: &[u32]) -> Vec<u32> {
+    const ANCHORS: usize = 8;
+    let n = distances.len();
+    let m = map.len();
+    let reach = 2.0 * coarse.radius;
+    (0..n)
+        .map(|p| {
+            if p < m {
+                return map[p];
+            }
+            let row = distances.row(p);
+            let mut anchors: Vec<usize> = (0..m).collect();
+            anchors.sort_by(|&a, &b| row[a].total_cmp(&row[b]));
+            anchors.truncate(ANCHORS);
+            let centre = map[coarse.owner[p] as usize] as usize;
+            let centre_row = distances.row(centre);
+            let mut best = (f64::INFINITY, centre as u32);
+            for q in (0..n).filter(|&q| centre_row[q] <= reach) {
+                let image_row = distances.row(q);
+                let c: f64 = anchors
+                    .iter()
+                    .map(|&a| {
+                        let e = row[a] - image_row[map[a] as usize];
+                        e * e
+                    })
+                    .sum();
+                if c < best.0 {
+                    best = (c, q as u32);
+                }
+            }
+            best.1
+        })
+        .collect()
+}
+
+/// Discrete local stress descent on the dense set (a GMDS step restricted to the samples):
+/// each sample's image moves, one sample at a time, to the sample near it that best repeats
+/// the sample's distances to its wide neighbours' images and to the anchors' images.
+fn refine_dense(
+    distances: &DistanceMatrix,
+    neighbourhoods: &Neighbourhoods,
+    params: &DenseRefinement,
+    map: &mut [u32],
+    sweeps: usize,
+) {
+    let n = map.len();
+    let anchors = params.anchors.min(n);
+    // Only samples whose neighbourhood moved in the last sweep are looked at in the next (the
+    // anchors' weak pull is left out of that test).
+    let mut active = vec![true; n];
+    for _ in 0..sweeps {
+        let mut next = vec![false; n];
+        let mut moved = 0usize;
+        for p in 0..n {
+            if !active[p] {
+                continue;
+            }
+            let wide = &neighbourhoods.wide[p];
+            let anchor_scale = if anchors == 0 {
+                0.0
+            } else {
+                params.anchor_weight * wide.len().max(1) as f64 / anchors as f64
+            };
+            let row = distances.row(p);
+            let stress = |q: usize| -> f64 {
+                let image_row = distances.row(q);
+                let local: f64 = wide
+                    .iter()
+                    .map(|&j| {
+                        let e = row[j as usize] - image_row[map[j as usize] as usize];
+                        e * e
+                    })
+                    .sum();
+                let global: f64 = (0..anchors)
+                    .filter(|&a| a != p)
+                    .map(|a| {
+                        let e = row[a] - image_row[map[a] as usize];
+                        e * e
+                    })
+                    .sum();
+                local + anchor_scale * global
+            };
+            let current = map[p] as usize;
+            let mut best = (stress(current), current);
+            for &q in &neighbourhoods.step[current] {
+                let c = stress(q as usize);
+                if c < best.0 {
+                    best = (c, q as usize);
+                }
+            }
+            if best.1 != current {
+                map[p] = best.1 as u32;
+                moved += 1;
+                next[p] = true;
+                for &j in wide {
+                    next[j as usize] = true;
+                }
+            }
+        }
+        if moved == 0 {
+            break;
+        }
+        active = next;
+    }
+}
+
+/// Mean relative distortion |d(p,q) − d(f(p),f(q))| / d(p,q) over neighbouring dense samples:
+/// small for a map that is locally an isometry everywhere, large where it tears or folds.
+fn local_distortion(
+    distances: &DistanceMatrix,
+    neighbourhoods: &Neighbourhoods,
+    map: &[u32],
+) -> f64 {
+    let (mut sum, mut count) = (0.0, 0usize);
+    for (p, near) in neighbourhoods.near.iter().enumerate() {
+        for &q in near {
+            let d = distances.get(p, q as usize);
+            if d > 0.0 {
+                sum += (d - distances.get(map[p] as usize, map[q as usize] as usize)).abs() / d;
+                count += 1;
+            }
+        }
+    }
+    if count == 0 { 0.0 } else { sum / count as f64 }
 }
 
 /// A complete assignment and its ranking cost (absolute units).
@@ -376,7 +750,9 @@ fn enumerate(
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by_key(|&r| (options[r].len(), r));
     let pairs = (k * (k - 1) / 2).max(1) as f64;
+    let max_stationary = (params.max_stationary.clamp(0.0, 1.0) * k as f64).floor() as usize;
     let mut state = Enumeration {
+        max_stationary,
         distances,
         options,
         order: &order,
@@ -388,7 +764,7 @@ fn enumerate(
         stats,
         start,
     };
-    state.descend(0, 0.0, 0.0);
+    state.descend(0, 0.0, 0.0, 0);
     let mut found = std::mem::take(&mut state.found);
     found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     found.truncate(params.max_assignments);
@@ -396,6 +772,7 @@ fn enumerate(
 }
 
 struct Enumeration<'a> {
+    max_stationary: usize,
     distances: &'a DistanceMatrix,
     options: &'a [Vec<u32>],
     order: &'a [usize],
@@ -409,8 +786,9 @@ struct Enumeration<'a> {
 }
 
 impl Enumeration<'_> {
-    /// Assigns `order[depth]`, given the partial squared sum and max so far.
-    fn descend(&mut self, depth: usize, squares: f64, max: f64) {
+    /// Assigns `order[depth]`, given the partial squared sum and max so far and how many
+    /// representatives stay where they are.
+    fn descend(&mut self, depth: usize, squares: f64, max: f64, stationary: usize) {
         if self.stats.budget_hit.is_some() {
             return;
         }
@@ -450,6 +828,11 @@ impl Enumeration<'_> {
             if self.order[..depth].iter().any(|&q| self.images[q] == image) {
                 continue;
             }
+            let still = stationary + usize::from(image == r as u32);
+            if still > self.max_stationary {
+                self.stats.nodes_pruned += 1;
+                continue;
+            }
             let (mut s, mut m) = (squares, max);
             for &q in &self.order[..depth] {
                 let e = (self.distances.get(r, q)
@@ -467,7 +850,7 @@ impl Enumeration<'_> {
                 continue;
             }
             self.images[r] = image;
-            self.descend(depth + 1, s, m);
+            self.descend(depth + 1, s, m, still);
             self.images[r] = u32::MAX;
         }
     }
@@ -535,30 +918,6 @@ fn map_distance(distances: &DistanceMatrix, f: &[u32], g: &[u32]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The images of the first `m` dense samples: the representatives keep theirs, the others
-/// are placed by [`extend`]'s signature rule.
-fn extend_prefix(distances: &DistanceMatrix, images: &[u32], m: usize) -> Vec<u32> {
-    let n = distances.len();
-    let k = images.len();
-    let mut out: Vec<u32> = images.to_vec();
-    for p in k..m {
-        let mut best = (f64::INFINITY, 0u32);
-        for q in 0..n {
-            let c: f64 = (0..k)
-                .map(|i| {
-                    let e = distances.get(p, i) - distances.get(q, images[i] as usize);
-                    e * e
-                })
-                .sum();
-            if c < best.0 {
-                best = (c, q as u32);
-            }
-        }
-        out.push(best.1);
-    }
-    out
-}
-
 /// The coarse dense map: each dense sample p goes to the sample q minimising
 /// Σ_i (d(p, x_i) − d(q, f(x_i)))², its distance signature to the representatives.
 fn extend(distances: &DistanceMatrix, images: &[u32]) -> Vec<u32> {
@@ -591,11 +950,11 @@ fn extend(distances: &DistanceMatrix, images: &[u32]) -> Vec<u32> {
 
 /// Oriented triangles of dense samples: mesh triangles whose corners lie in three different
 /// Voronoi cells, as (cell, cell, cell) in the mesh's orientation, each once.
-fn oriented_cell_triangles(sampling: &Sampling, triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
+fn oriented_cell_triangles(nearest: &[u32], triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
     let mut seen = std::collections::HashSet::new();
     let mut out = Vec::new();
     for t in triangles {
-        let c = t.map(|v| sampling.nearest[v as usize]);
+        let c = t.map(|v| nearest[v as usize]);
         if c[0] == c[1] || c[1] == c[2] || c[0] == c[2] {
             continue;
         }
@@ -628,12 +987,12 @@ fn vertex_normals(surface: Surface<'_>) -> Vec<[f64; 3]> {
 fn reversed_fraction(
     triangles: &[[u32; 3]],
     dense_map: &[u32],
-    sampling: &Sampling,
+    points: &[u32],
     surface: Surface<'_>,
     normals: &[[f64; 3]],
 ) -> f64 {
     let sign = |cells: [u32; 3]| -> f64 {
-        let v = cells.map(|c| sampling.points[c as usize] as usize);
+        let v = cells.map(|c| points[c as usize] as usize);
         let p = v.map(|i| surface.positions[i]);
         let n = [0, 1, 2].map(|c| normals[v[0]][c] + normals[v[1]][c] + normals[v[2]][c]);
         dot(n, cross(sub(p[1], p[0]), sub(p[2], p[0])))
@@ -732,9 +1091,9 @@ mod tests {
             errors.iter().filter(|&&e| e <= radius).count() >= 6,
             "{errors:?} (radius {radius})"
         );
-        // Well below the next map, a partial swap.
+        // Well below the next map (measured: dense distortion 0.042 against 0.080).
         assert!(
-            best.distortion * 3.0 < symmetries[2].distortion,
+            best.distortion * 1.5 < symmetries[2].distortion,
             "{symmetries:?}"
         );
         assert!(best.reversed_fraction > 0.8, "{}", best.reversed_fraction);

@@ -1,9 +1,9 @@
 //! The coarse-symmetry figures on the shared meshes (the 12 TOSCA meshes and SHREC'16 kids
 //! 00-14), held so that a regression fails CI. Skips, saying why, without `$DIFFSYM_DATA`.
 //!
-//! The floors are the figures measured when the stages landed (README, "Coarse
-//! symmetries"), less a small margin; the issue's targets (the reflection first on every
-//! TOSCA mesh and ≥ 90 % of the kids) are not reached yet, and this test says by how much.
+//! The floors are the figures last measured (README, "Coarse symmetries"), less a small
+//! margin; the issue's targets (the reflection first on every TOSCA mesh and ≥ 90 % of the
+//! kids) are not reached yet, and this test says by how much.
 
 mod support;
 
@@ -75,19 +75,23 @@ fn coarse_symmetries_on_tosca_and_shrec16() {
             support::line(o)
         );
     }
-    // Floors: measured TOSCA 2/12, kids 5/15, mean recall 0.86, geodesic 1 of these 4 when
-    // these stages landed.
+    // Floors: measured TOSCA 11/12 (3 accurate), kids 7/15, mean recall 0.88, geodesic 4 of
+    // these 4, with the dense refinement and ranking; less a margin of one or two.
     assert!(
-        tosca_first >= 2,
+        tosca_first >= 10,
         "TOSCA: reflection first on {tosca_first}/{tosca}"
     );
     assert!(
-        kids_first >= 4,
+        tosca_accurate >= 2,
+        "TOSCA: accurate reflection on {tosca_accurate}/{tosca}"
+    );
+    assert!(
+        kids_first >= 6,
         "kids: reflection first on {kids_first}/{kids}"
     );
     assert!(mean_recall >= 0.8, "mean candidate recall {mean_recall}");
     assert!(
-        geo_first >= 1,
+        geo_first >= 3,
         "geodesic: reflection first on {geo_first}/{geo}"
     );
     // Dev profile, 2 shared cores: generous against the 1 s release target.

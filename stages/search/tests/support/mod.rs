@@ -152,10 +152,11 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
             let mut e = errors(&s.pairs, &partner_rows);
             e.sort_by(f64::total_cmp);
             eprintln!(
-                "  #{} {:<10} dis {:.4} max {:.4} rev {:.2} err-median {:.3} images {:?}",
+                "  #{} {:<10} dis {:.4} dense {:.4} max {:.4} rev {:.2} err-median {:.3} images {:?}",
                 s.id,
                 s.kind.as_str(),
                 s.distortion,
+                s.dense_distortion,
                 s.max_distortion,
                 s.reversed_fraction,
                 e.get(e.len() / 2).copied().unwrap_or(f64::NAN),
