@@ -1,0 +1,210 @@
+//! GMDS on the demo figure, whose mirror map is known exactly: the refined reflection lands
+//! nearer the true mirror images than the coarse map it starts from, lowers the stress, and
+//! keeps every point on the surface.
+
+use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_gmds::{GmdsParams, StressNorm, Surface, refine};
+use diffsym_sampler::SamplingParams;
+use diffsym_search::SymmetryKind;
+use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use faer::Par;
+
+struct Setup {
+    positions: Vec<[f64; 3]>,
+    mirror: Vec<u32>,
+    surface: Surface,
+    embedding: DiffusionEmbedding,
+    sources: Vec<u32>,
+    coarse_images: Vec<SurfacePoint>,
+    area: f64,
+}
+
+fn setup() -> Setup {
+    let ((positions, triangles), mirror) = diffsym_loader::procedural::demo_figure(4);
+    let operators = diffsym_laplacian::assemble(&positions, &triangles).unwrap();
+    let basis = diffsym_eigensolver::solve(
+        &operators,
+        &diffsym_eigensolver::EigenParams {
+            count: 60,
+            ..Default::default()
+        },
+        Par::Seq,
+    )
+    .unwrap();
+    let params = CoarseParams {
+        sampling: SamplingParams {
+            dense: 400,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let coarse = coarse_symmetries(
+        &positions,
+        &triangles,
+        &operators,
+        &basis,
+        &params,
+        Par::Seq,
+    )
+    .unwrap();
+    let best = &coarse.result.symmetries[1];
+    assert_eq!(best.kind, SymmetryKind::Reflection);
+    let surface = Surface::new(positions.len(), &triangles);
+    let sources = coarse.sampling.points.clone();
+    let coarse_images = best
+        .dense_map
+        .iter()
+        .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
+        .collect();
+    let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
+    Setup {
+        positions,
+        mirror,
+        surface,
+        embedding,
+        sources,
+        coarse_images,
+        area: operators.input_area,
+    }
+}
+
+/// Mean Euclidean distance from each image to the exact mirror image of its sample, over
+/// √area.
+fn mirror_error(s: &Setup, images: &[SurfacePoint]) -> f64 {
+    let total: f64 = s
+        .sources
+        .iter()
+        .zip(images)
+        .map(|(&v, p)| {
+            let t = s.surface.triangles()[p.face as usize];
+            let x: [f64; 3] = std::array::from_fn(|k| {
+                t.iter()
+                    .zip(&p.barycentric)
+                    .map(|(c, w)| w * s.positions[*c as usize][k])
+                    .sum()
+            });
+            let m = s.positions[s.mirror[v as usize] as usize];
+            ((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2) + (x[2] - m[2]).powi(2)).sqrt()
+        })
+        .sum();
+    total / s.sources.len() as f64 / s.area.sqrt()
+}
+
+fn on_surface(s: &Setup, images: &[SurfacePoint]) {
+    for p in images {
+        assert!((p.face as usize) < s.surface.triangles().len());
+        assert!(
+            p.barycentric.iter().all(|b| b.is_finite() && *b >= 0.0),
+            "{p:?}"
+        );
+        assert!(
+            (p.barycentric.iter().sum::<f64>() - 1.0).abs() < 1e-9,
+            "{p:?}"
+        );
+    }
+}
+
+#[test]
+fn gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
+    let s = setup();
+    let refined = refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &s.coarse_images,
+        &GmdsParams::default(),
+    )
+    .unwrap();
+    on_surface(&s, &refined.images);
+    let before = mirror_error(&s, &s.coarse_images);
+    let after = mirror_error(&s, &refined.images);
+    eprintln!(
+        "mirror error {before:.4} -> {after:.4} sqrt(area); stress {:.3e} -> {:.3e}; max {:.4} -> {:.4}; {} sweeps, {:.2} s",
+        refined.stress_before,
+        refined.stress_after,
+        refined.max_before,
+        refined.max_after,
+        refined.iterations,
+        refined.seconds
+    );
+    // Measured: 0.024 → 0.0002 √area, stress 1.3e-3 → 1.9e-7 (the exact mirror has zero
+    // stress: the figure is symmetric to rounding).
+    assert!(refined.stress_after < 1e-2 * refined.stress_before);
+    assert!(after < 0.1 * before, "{before} -> {after}");
+    assert!(after < 0.002, "{after}");
+    assert!(refined.iterations >= 1 && refined.iterations <= GmdsParams::default().max_iterations);
+}
+
+#[test]
+fn an_exact_isometry_is_a_fixed_point() {
+    let s = setup();
+    let identity: Vec<SurfacePoint> = s
+        .sources
+        .iter()
+        .map(|&v| s.surface.vertex_point(v).unwrap())
+        .collect();
+    let refined = refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &identity,
+        &GmdsParams::default(),
+    )
+    .unwrap();
+    assert!(refined.stress_before < 1e-24, "{}", refined.stress_before);
+    assert!(refined.stress_after <= refined.stress_before);
+    assert_eq!(
+        mirror_error(&s, &identity),
+        mirror_error(&s, &refined.images)
+    );
+}
+
+#[test]
+fn the_linf_form_never_raises_the_largest_residual() {
+    let s = setup();
+    let l2 = refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &s.coarse_images,
+        &GmdsParams::default(),
+    )
+    .unwrap();
+    let linf = refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &s.coarse_images,
+        &GmdsParams {
+            norm: StressNorm::Linf,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    on_surface(&s, &linf.images);
+    eprintln!(
+        "max residual: L2 {:.4}, Linf {:.4}",
+        l2.max_after, linf.max_after
+    );
+    assert!(
+        linf.max_after <= l2.max_after,
+        "{} vs {}",
+        linf.max_after,
+        l2.max_after
+    );
+    assert!(linf.stress_after < 1e-2 * linf.stress_before);
+}
+
+#[test]
+fn mismatched_inputs_are_errors() {
+    let s = setup();
+    let err = refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &s.coarse_images[1..],
+        &GmdsParams::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("initial images"), "{err}");
+}
