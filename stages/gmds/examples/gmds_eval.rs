@@ -1,7 +1,8 @@
 //! GMDS on shared meshes: the best non-identity coarse symmetry refined, with its d_C
 //! (eq. 23, geodesic, over the dense samples) against the ground truth before and after.
 //!
-//! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N] [MESH...]`
+//! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N] [--partners P]
+//! [--tolerance F] [--iterations I] [MESH...]`
 //! (meshes relative to `$DIFFSYM_DATA`, default the TOSCA and SHREC'16 sets' first few).
 
 use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
@@ -9,21 +10,6 @@ use diffsym_gmds::{GmdsParams, Surface, refine};
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
 use faer::Par;
-use std::path::Path;
-
-fn truth_path(data: &Path, mesh: &str) -> std::path::PathBuf {
-    let stem = Path::new(mesh)
-        .file_stem()
-        .unwrap()
-        .to_string_lossy()
-        .to_string();
-    if mesh.starts_with("tosca/") {
-        let class = stem.trim_end_matches(|c: char| c.is_ascii_digit());
-        data.join("tosca").join(format!("{class}.sym"))
-    } else {
-        data.join("shrec16").join(format!("{stem}_sym.txt"))
-    }
-}
 
 /// The corner of a surface point with the largest weight.
 fn nearest_vertex(p: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
@@ -40,11 +26,15 @@ fn main() {
         std::process::exit(2);
     };
     let mut params = CoarseParams::default();
+    let mut gmds = GmdsParams::default();
     let mut meshes = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--dense" => params.sampling.dense = args.next().unwrap().parse().unwrap(),
+            "--partners" => gmds.partners = args.next().unwrap().parse().unwrap(),
+            "--tolerance" => gmds.tolerance = args.next().unwrap().parse().unwrap(),
+            "--iterations" => gmds.max_iterations = args.next().unwrap().parse().unwrap(),
             _ => meshes.push(a),
         }
     }
@@ -83,16 +73,9 @@ fn main() {
             .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
             .collect();
         let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
-        let refined = refine(
-            &embedding,
-            &surface,
-            &sources,
-            &initial,
-            &GmdsParams::default(),
-        )
-        .unwrap();
+        let refined = refine(&embedding, &surface, &sources, &initial, &gmds).unwrap();
         // d_C over the samples with a true partner: geodesic rows from the partners.
-        let partner = SymmetryGroundTruth::read(&truth_path(&data, &name))
+        let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(&data, &name))
             .unwrap()
             .on_cleaned(&mesh);
         let geodesic = HeatGeodesic::new(

@@ -206,11 +206,15 @@ pub fn refine(
     let (stress_before, max_before) = measure(&target, &coords, n, dim);
     let mut previous = stress_before;
     let mut iterations = 0;
+    let problem = Problem {
+        embedding,
+        surface,
+        target: &target,
+        dim,
+    };
     let sweep = |weights: Option<&[f64]>, images: &mut [SurfacePoint], coords: &mut [f64]| {
         for (i, partners) in partners.iter().enumerate() {
-            step(
-                i, embedding, surface, &target, partners, weights, images, coords, dim,
-            );
+            step(&problem, i, partners, weights, images, coords);
         }
     };
     for _ in 0..params.max_iterations {
@@ -360,26 +364,30 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
+/// The fixed parts of one refinement: the metric, the surface and the target distances
+/// (n × n, row-major) with the embedding's dimension.
+#[derive(Clone, Copy)]
+struct Problem<'a> {
+    embedding: &'a DiffusionEmbedding,
+    surface: &'a Surface,
+    target: &'a [f64],
+    dim: usize,
+}
+
 /// Moves point i by damped Gauss-Newton steps: one in its face's barycentric coordinates,
 /// and, while a step stops on an edge it crossed and the stress keeps falling, more from the
 /// triangle beyond (at most `MAX_HOPS` triangles per sweep).
-#[allow(clippy::too_many_arguments)]
 fn step(
+    problem: &Problem<'_>,
     i: usize,
-    embedding: &DiffusionEmbedding,
-    surface: &Surface,
-    target: &[f64],
     partners: &[u32],
     weights: Option<&[f64]>,
     images: &mut [SurfacePoint],
     coords: &mut [f64],
-    dim: usize,
 ) {
     const MAX_HOPS: usize = 16;
     for _ in 0..MAX_HOPS {
-        if !step_in_face(
-            i, embedding, surface, target, partners, weights, images, coords, dim,
-        ) {
+        if !step_in_face(problem, i, partners, weights, images, coords) {
             return;
         }
     }
@@ -388,18 +396,20 @@ fn step(
 /// One damped Gauss-Newton step of point i in its face's barycentric coordinates, kept only
 /// if point i's stress falls (halving the step up to four times). True when the kept step
 /// crossed into another triangle.
-#[allow(clippy::too_many_arguments)]
 fn step_in_face(
+    problem: &Problem<'_>,
     i: usize,
-    embedding: &DiffusionEmbedding,
-    surface: &Surface,
-    target: &[f64],
     partners: &[u32],
     weights: Option<&[f64]>,
     images: &mut [SurfacePoint],
     coords: &mut [f64],
-    dim: usize,
 ) -> bool {
+    let Problem {
+        embedding,
+        surface,
+        target,
+        dim,
+    } = *problem;
     let n = images.len();
     let point = images[i];
     let corners = surface.triangles[point.face as usize];

@@ -42,6 +42,22 @@ pub struct SymmetryGroundTruth {
 }
 
 impl SymmetryGroundTruth {
+    /// Where the shared data keeps the symmetry file of `mesh` (a path relative to `data`):
+    /// `tosca/<class>.sym` for `tosca/<class><n>.off`, `shrec16/kidXX_sym.txt` for
+    /// `shrec16/kidXX.off`.
+    pub fn path_for(data: &Path, mesh: &str) -> PathBuf {
+        let stem = Path::new(mesh)
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        if mesh.starts_with("tosca/") {
+            let class = stem.trim_end_matches(|c: char| c.is_ascii_digit());
+            data.join("tosca").join(format!("{class}.sym"))
+        } else {
+            data.join("shrec16").join(format!("{stem}_sym.txt"))
+        }
+    }
+
     /// Reads either format, telling them apart by the number of columns: one index a line
     /// (TOSCA, SHREC'16 kid00) or `vertex symmetric` pairs (the other SHREC'16 kids).
     pub fn read(path: &Path) -> Result<Self, GroundTruthError> {
@@ -123,6 +139,19 @@ impl SymmetryGroundTruth {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn symmetry_files_are_found_by_class_and_by_kid() {
+        let data = Path::new("data");
+        assert_eq!(
+            SymmetryGroundTruth::path_for(data, "tosca/centaur2.off"),
+            data.join("tosca").join("centaur.sym")
+        );
+        assert_eq!(
+            SymmetryGroundTruth::path_for(data, "shrec16/kid07.off"),
+            data.join("shrec16").join("kid07_sym.txt")
+        );
+    }
 
     #[test]
     fn one_column_and_two_column_files_read_alike() {

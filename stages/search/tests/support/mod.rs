@@ -21,21 +21,6 @@ pub fn shared_meshes() -> Vec<String> {
     all
 }
 
-/// The symmetry file of a mesh: `tosca/<class>.sym` or `shrec16/kidXX_sym.txt`.
-pub fn ground_truth_path(data: &Path, mesh: &str) -> std::path::PathBuf {
-    let stem = Path::new(mesh)
-        .file_stem()
-        .unwrap()
-        .to_string_lossy()
-        .to_string();
-    if mesh.starts_with("tosca/") {
-        let class = stem.trim_end_matches(|c: char| c.is_ascii_digit());
-        data.join("tosca").join(format!("{class}.sym"))
-    } else {
-        data.join("shrec16").join(format!("{stem}_sym.txt"))
-    }
-}
-
 /// A mesh loaded with its operators and eigenbasis.
 pub struct Prepared {
     pub name: String,
@@ -62,7 +47,7 @@ pub fn prepare(data: &Path, name: &str, k: usize) -> Prepared {
     )
     .unwrap();
     let eigen_seconds = clock.elapsed().as_secs_f64();
-    let truth = SymmetryGroundTruth::read(&ground_truth_path(data, name)).unwrap();
+    let truth = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name)).unwrap();
     let partner = truth.on_cleaned(&mesh);
     Prepared {
         name: name.to_string(),
