@@ -197,6 +197,9 @@ pub fn refine(
         }
         t
     };
+    // Coarse to fine in the pairs: the first sweeps, which move points far, sum over few
+    // partners; the last over all of `params.partners`.
+    let few = partner_lists(&target, n, params.partners.min(FEW_PARTNERS));
     let partners = partner_lists(&target, n, params.partners);
     let mut images: Vec<SurfacePoint> = initial.iter().map(|p| normalised(*p)).collect();
     let mut coords: Vec<f64> = images
@@ -212,19 +215,24 @@ pub fn refine(
         target: &target,
         dim,
     };
-    let sweep = |weights: Option<&[f64]>, images: &mut [SurfacePoint], coords: &mut [f64]| {
-        for (i, partners) in partners.iter().enumerate() {
+    let sweep = |lists: &[Vec<u32>],
+                 weights: Option<&[f64]>,
+                 images: &mut [SurfacePoint],
+                 coords: &mut [f64]| {
+        for (i, partners) in lists.iter().enumerate() {
             step(&problem, i, partners, weights, images, coords);
         }
     };
-    for _ in 0..params.max_iterations {
-        iterations += 1;
-        sweep(None, &mut images, &mut coords);
-        let (stress, _) = measure(&target, &coords, n, dim);
-        let converged = previous - stress <= params.tolerance * previous.max(f64::MIN_POSITIVE);
-        previous = stress;
-        if converged {
-            break;
+    for lists in [&few, &partners] {
+        while iterations < params.max_iterations {
+            iterations += 1;
+            sweep(lists, None, &mut images, &mut coords);
+            let (stress, _) = measure(&target, &coords, n, dim);
+            let converged = previous - stress <= params.tolerance * previous.max(f64::MIN_POSITIVE);
+            previous = stress;
+            if converged {
+                break;
+            }
         }
     }
     if params.norm == StressNorm::Linf {
@@ -239,7 +247,7 @@ pub fn refine(
             let weights = reweight(&target, &coords, n, dim, exponent);
             for _ in 0..3 {
                 iterations += 1;
-                sweep(Some(&weights), &mut images, &mut coords);
+                sweep(&partners, Some(&weights), &mut images, &mut coords);
                 let max = measure(&target, &coords, n, dim).1;
                 if max < best.0 {
                     best = (max, images.clone(), coords.clone());
@@ -270,6 +278,9 @@ pub fn refine(
         seconds,
     })
 }
+
+/// Partners per point in the first, coarse, sweeps.
+const FEW_PARTNERS: usize = 64;
 
 /// Per point, the partners its step sums over: every other point when there are at most
 /// `most`, otherwise its `most / 2` nearest and the first `most / 2` points.
