@@ -51,7 +51,8 @@ pub struct GmdsParams {
     /// Stop when a sweep lowers the stress by less than this fraction.
     pub tolerance: f64,
     /// Pairs each point's step sums over, when the samples are more: its nearest samples
-    /// and the first samples (spread over the shape: farthest-point order), half each.
+    /// and the first samples (spread over the shape: farthest-point order), half each. The
+    /// first sweeps use at most 64 until they stall, then this many.
     pub partners: usize,
 }
 
