@@ -1,0 +1,32 @@
+//! GMDS against the shared ground truth, held so that a regression fails CI: on the null
+//! poses (tosca/cat0, shrec16/kid00) the refined reflection is within the d_C target
+//! and better than the coarse map it starts from. Skips, saying why, without `$DIFFSYM_DATA`.
+
+mod support;
+
+use diffsym_gmds::GmdsParams;
+use diffsym_search::coarse::CoarseParams;
+
+#[test]
+fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        eprintln!("skipped: no shared data (set DIFFSYM_DATA)");
+        return;
+    };
+    for name in ["tosca/cat0.off", "shrec16/kid00.off"] {
+        let o = support::evaluate(
+            &data,
+            name,
+            &CoarseParams::default(),
+            &GmdsParams::default(),
+        )
+        .expect("a non-identity symmetry");
+        eprintln!("{}", support::line(&o));
+        assert_eq!(o.kind, "reflection", "{name}");
+        // Measured: cat0 0.0209 -> 0.0033, kid00 0.0112 -> 0.0014 (target 0.005).
+        assert!(o.d_c_after < 0.5 * o.d_c_before, "{}", support::line(&o));
+        assert!(o.d_c_after <= 0.005, "{}", support::line(&o));
+        assert!(o.within_after >= 0.95, "{}", support::line(&o));
+        assert!(o.stress_after < o.stress_before);
+    }
+}

@@ -1,0 +1,136 @@
+//! GMDS on a shared mesh scored against its ground truth (DESIGN.md §5), shared by the
+//! regression test and the `gmds_eval` example.
+
+use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
+use diffsym_gmds::{GmdsParams, Surface, refine};
+use diffsym_loader::ground_truth::SymmetryGroundTruth;
+use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use faer::Par;
+use std::path::Path;
+
+/// How the best non-identity symmetry of one mesh did before and after GMDS.
+#[derive(Debug, Clone)]
+#[allow(dead_code)]
+pub struct Outcome {
+    pub name: String,
+    pub kind: &'static str,
+    pub samples: usize,
+    /// d_C (eq. 23, geodesic, over the samples with a true partner) of the coarse map.
+    pub d_c_before: f64,
+    /// The same after GMDS.
+    pub d_c_after: f64,
+    /// Fraction of those samples within 0.05·√area of their partner, before and after.
+    pub within_before: f64,
+    pub within_after: f64,
+    pub stress_before: f64,
+    pub stress_after: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+}
+
+/// The corner of a surface point with the largest weight.
+fn nearest_vertex(p: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
+    let t = triangles[p.face as usize];
+    let c = (0..3)
+        .max_by(|&a, &b| p.barycentric[a].total_cmp(&p.barycentric[b]))
+        .unwrap_or(0);
+    t[c]
+}
+
+/// Loads `name` (relative to `data`), runs the coarse chain and GMDS on its best
+/// non-identity symmetry, and scores both maps. None when only the identity was found.
+pub fn evaluate(
+    data: &Path,
+    name: &str,
+    params: &CoarseParams,
+    gmds: &GmdsParams,
+) -> Option<Outcome> {
+    let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
+    let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
+    let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
+    let coarse = coarse_symmetries(
+        &mesh.positions,
+        &mesh.triangles,
+        &operators,
+        &basis,
+        params,
+        Par::Seq,
+    )
+    .unwrap();
+    let best = coarse.result.symmetries.get(1)?;
+    let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
+    let sources = coarse.sampling.points.clone();
+    let initial: Vec<SurfacePoint> = best
+        .dense_map
+        .iter()
+        .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
+        .collect();
+    let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
+    let refined = refine(&embedding, &surface, &sources, &initial, gmds).unwrap();
+    let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name))
+        .unwrap()
+        .on_cleaned(&mesh);
+    let geodesic = HeatGeodesic::new(
+        &mesh.positions,
+        &mesh.triangles,
+        &operators,
+        &HeatParams::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    let known: Vec<usize> = (0..sources.len())
+        .filter(|&i| partner[sources[i] as usize].is_some())
+        .collect();
+    let rows = geodesic.distances(
+        &known
+            .iter()
+            .filter_map(|&i| partner[sources[i] as usize])
+            .collect::<Vec<_>>(),
+    );
+    let diameter = rows.iter().flatten().copied().fold(0.0, f64::max);
+    let score = |images: &[SurfacePoint]| -> (f64, f64) {
+        let errors: Vec<f64> = known
+            .iter()
+            .zip(&rows)
+            .map(|(&i, row)| row[nearest_vertex(&images[i], &mesh.triangles) as usize])
+            .collect();
+        (
+            errors.iter().sum::<f64>() / errors.len().max(1) as f64 / diameter,
+            errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
+        )
+    };
+    let (d_c_before, within_before) = score(&initial);
+    let (d_c_after, within_after) = score(&refined.images);
+    Some(Outcome {
+        name: name.to_string(),
+        kind: best.kind.as_str(),
+        samples: sources.len(),
+        d_c_before,
+        d_c_after,
+        within_before,
+        within_after,
+        stress_before: refined.stress_before,
+        stress_after: refined.stress_after,
+        iterations: refined.iterations,
+        seconds: refined.seconds,
+    })
+}
+
+/// One table line.
+#[allow(dead_code)]
+pub fn line(o: &Outcome) -> String {
+    format!(
+        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s",
+        o.name,
+        o.kind,
+        o.samples,
+        o.d_c_before,
+        o.d_c_after,
+        o.within_before,
+        o.within_after,
+        o.stress_before,
+        o.stress_after,
+        o.iterations,
+        o.seconds
+    )
+}
