@@ -342,7 +342,7 @@ pub fn search(
     // folds where the swapped parts meet the fixed ones.
     let n = distances.len();
     let normals = vertex_normals(surface);
-    let coarse = Scale::prefix(
+    let coarse = RankingScale::prefix(
         distances,
         sampling,
         params.dense.rank_samples.clamp(k.min(n), n),
@@ -408,19 +408,26 @@ pub fn search(
     kept.truncate(params.max_symmetries.max(1));
     // Carry each kept map from the ranking scale to the whole dense set.
     if coarse.distances.len() < n {
-        let fine = Scale::full(distances, sampling, surface.triangles, &params.dense);
+        // The whole dense set, with the step and wide radii halved (the maps are close).
+        let fine_params = DenseRefinement {
+            step: params.dense.step / 2.0,
+            wide: params.dense.wide / 2.0,
+            ..params.dense.clone()
+        };
+        let fine_hoods = Neighbourhoods::new(distances, sampling.dense_radius, &fine_params);
+        let fine_triangles = oriented_cell_triangles(&sampling.nearest, surface.triangles);
         for r in kept.iter_mut().skip(1) {
             let mut map = carry(distances, &coarse, &r.dense_map);
             refine_dense(
                 distances,
-                &fine.hoods,
+                &fine_hoods,
                 &params.dense,
                 &mut map,
                 params.dense.final_sweeps,
             );
             r.reversed_fraction =
-                reversed_fraction(&fine.triangles, &map, &sampling.points, surface, &normals);
-            r.dense_distortion = local_distortion(distances, &fine.hoods, &map);
+                reversed_fraction(&fine_triangles, &map, &sampling.points, surface, &normals);
+            r.dense_distortion = local_distortion(distances, &fine_hoods, &map);
             // The representatives settle last among the dense samples near them by their
             // own distortion (the dense map's stress spreads their error over their
             // neighbours).
@@ -522,10 +529,10 @@ impl Neighbourhoods {
     }
 }
 
-/// One scale of the dense refinement: samples 0..m of the dense set, their distances, the
+/// The scale maps are ranked at: samples 0..m of the dense set, their distances, the
 /// covering radius they achieve, neighbourhoods at that radius and the oriented triangles of
 /// their Voronoi cells.
-struct Scale {
+struct RankingScale {
     distances: DistanceMatrix,
     radius: f64,
     hoods: Neighbourhoods,
@@ -534,7 +541,7 @@ struct Scale {
     owner: Vec<u32>,
 }
 
-impl Scale {
+impl RankingScale {
     /// The first `m` dense samples.
     fn prefix(
         distances: &DistanceMatrix,
@@ -575,34 +582,12 @@ impl Scale {
             owner,
         }
     }
-
-    /// The whole dense set, with the step and wide radii halved (the map is already close).
-    fn full(
-        distances: &DistanceMatrix,
-        sampling: &Sampling,
-        triangles: &[[u32; 3]],
-        params: &DenseRefinement,
-    ) -> Self {
-        let n = distances.len();
-        let fine = DenseRefinement {
-            step: params.step / 2.0,
-            wide: params.wide / 2.0,
-            ..params.clone()
-        };
-        Self {
-            distances: DistanceMatrix::from_values(0, Vec::new()),
-            radius: sampling.dense_radius,
-            hoods: Neighbourhoods::new(distances, sampling.dense_radius, &fine),
-            triangles: oriented_cell_triangles(&sampling.nearest, triangles),
-            owner: (0..n as u32).collect(),
-        }
-    }
 }
 
 /// Carries a map of the first m samples to the whole dense set: a sample keeps the image its
 /// owner's map implies, chosen among the samples near the owner's image by its distances to
 /// the nearest ranked samples and their images.
-fn carry(distances: &DistanceMatrix, coarse: &Scale, map: &[u32]) -> Vec<u32> {
+fn carry(distances: &DistanceMatrix, coarse: &RankingScale, map: &[u32]) -> Vec<u32> {
     const ANCHORS: usize = 8;
     let n = distances.len();
     let m = map.len();
@@ -614,8 +599,10 @@ fn carry(distances: &DistanceMatrix, coarse: &Scale, map: &[u32]) -> Vec<u32> {
             }
             let row = distances.row(p);
             let mut anchors: Vec<usize> = (0..m).collect();
-            anchors.sort_by(|&a, &b| row[a].total_cmp(&row[b]));
-            anchors.truncate(ANCHORS);
+            if anchors.len() > ANCHORS {
+                anchors.select_nth_unstable_by(ANCHORS, |&a, &b| row[a].total_cmp(&row[b]));
+                anchors.truncate(ANCHORS);
+            }
             let centre = map[coarse.owner[p] as usize] as usize;
             let centre_row = distances.row(centre);
             let mut best = (f64::INFINITY, centre as u32);
