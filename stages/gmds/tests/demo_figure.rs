@@ -90,6 +90,15 @@ fn mirror_error(s: &Setup, images: &[SurfacePoint]) -> f64 {
     total / s.sources.len() as f64 / s.area.sqrt()
 }
 
+/// GMDS on the setup's samples from `initial`.
+fn refine_from(
+    s: &Setup,
+    initial: &[SurfacePoint],
+    params: &GmdsParams,
+) -> Result<diffsym_gmds::Refined, diffsym_gmds::GmdsError> {
+    refine(&s.embedding, &s.surface, &s.sources, initial, params)
+}
+
 fn on_surface(s: &Setup, images: &[SurfacePoint]) {
     for p in images {
         assert!((p.face as usize) < s.surface.triangles().len());
@@ -107,14 +116,7 @@ fn on_surface(s: &Setup, images: &[SurfacePoint]) {
 #[test]
 fn gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
     let s = setup();
-    let refined = refine(
-        &s.embedding,
-        &s.surface,
-        &s.sources,
-        &s.coarse_images,
-        &GmdsParams::default(),
-    )
-    .unwrap();
+    let refined = refine_from(&s, &s.coarse_images, &GmdsParams::default()).unwrap();
     on_surface(&s, &refined.images);
     let before = mirror_error(&s, &s.coarse_images);
     let after = mirror_error(&s, &refined.images);
@@ -143,14 +145,7 @@ fn an_exact_isometry_is_a_fixed_point() {
         .iter()
         .map(|&v| s.surface.vertex_point(v).unwrap())
         .collect();
-    let refined = refine(
-        &s.embedding,
-        &s.surface,
-        &s.sources,
-        &identity,
-        &GmdsParams::default(),
-    )
-    .unwrap();
+    let refined = refine_from(&s, &identity, &GmdsParams::default()).unwrap();
     assert!(refined.stress_before < 1e-24, "{}", refined.stress_before);
     assert!(refined.stress_after <= refined.stress_before);
     assert_eq!(
@@ -162,18 +157,9 @@ fn an_exact_isometry_is_a_fixed_point() {
 #[test]
 fn the_linf_form_never_raises_the_largest_residual() {
     let s = setup();
-    let l2 = refine(
-        &s.embedding,
-        &s.surface,
-        &s.sources,
-        &s.coarse_images,
-        &GmdsParams::default(),
-    )
-    .unwrap();
-    let linf = refine(
-        &s.embedding,
-        &s.surface,
-        &s.sources,
+    let l2 = refine_from(&s, &s.coarse_images, &GmdsParams::default()).unwrap();
+    let linf = refine_from(
+        &s,
         &s.coarse_images,
         &GmdsParams {
             norm: StressNorm::Linf,
@@ -198,13 +184,6 @@ fn the_linf_form_never_raises_the_largest_residual() {
 #[test]
 fn mismatched_inputs_are_errors() {
     let s = setup();
-    let err = refine(
-        &s.embedding,
-        &s.surface,
-        &s.sources,
-        &s.coarse_images[1..],
-        &GmdsParams::default(),
-    )
-    .unwrap_err();
+    let err = refine_from(&s, &s.coarse_images[1..], &GmdsParams::default()).unwrap_err();
     assert!(err.to_string().contains("initial images"), "{err}");
 }
