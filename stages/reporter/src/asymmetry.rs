@@ -41,8 +41,12 @@ pub struct MapImages<'a> {
 /// Local asymmetry of one dense map (eq. 8) and its maximum.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalAsymmetry {
-    /// asym(v) / normaliser for every vertex.
+    /// asym(v) / normaliser for every vertex (eq. 8, the maximum over the samples).
     pub per_vertex: Vec<f64>,
+    /// √(mean over the samples of |d(v, x_j) − d(f(v), f(x_j))|²) / normaliser: the L2 form
+    /// (as the search ranks and GMDS refines), which a few badly matched samples cannot
+    /// dominate the way they dominate the maximum.
+    pub per_vertex_rms: Vec<f64>,
     /// max_v asym(v) / normaliser: the global asymmetry, equal to the distortion (eq. 6)
     /// over the pairs (vertex, sample).
     pub global: f64,
@@ -82,6 +86,7 @@ pub fn local_asymmetry(
     let sample_norms = squared_norms(&samples);
     let image_norms = squared_norms(&images);
     let mut per_vertex = vec![0.0; n];
+    let mut per_vertex_rms = vec![0.0; n];
     let mut near = Mat::<f64>::zeros(BLOCK.min(n), m);
     let mut far = Mat::<f64>::zeros(BLOCK.min(n), m);
     for first in (0..n).step_by(BLOCK) {
@@ -107,25 +112,37 @@ pub fn local_asymmetry(
             1.0,
             par,
         );
-        for (i, value) in per_vertex[first..first + rows].iter_mut().enumerate() {
+        let block = per_vertex[first..first + rows]
+            .iter_mut()
+            .zip(&mut per_vertex_rms[first..first + rows]);
+        for (i, (value, rms)) in block.enumerate() {
             let mut worst: f64 = 0.0;
+            let mut squares = 0.0;
             for j in 0..m {
-                let d_near = distance_from_gram(own_norms[i], sample_norms[j], near[(i, j)], || {
-                    exact_distance(&own, i, &samples, j)
-                });
-                let d_far = distance_from_gram(imaged_norms[i], image_norms[j], far[(i, j)], || {
-                    exact_distance(&imaged, i, &images, j)
-                });
+                let d_near =
+                    distance_from_gram(own_norms[i], sample_norms[j], near[(i, j)], || {
+                        exact_distance(&own, i, &samples, j)
+                    });
+                let d_far =
+                    distance_from_gram(imaged_norms[i], image_norms[j], far[(i, j)], || {
+                        exact_distance(&imaged, i, &images, j)
+                    });
                 worst = worst.max((d_near - d_far).abs());
+                squares += (d_near - d_far).powi(2);
             }
             *value = worst / normaliser;
+            *rms = (squares / m as f64).sqrt() / normaliser;
         }
     }
-    let (worst_vertex, global) = per_vertex
-        .iter()
-        .copied()
-        .enumerate()
-        .fold((0, 0.0), |best, (v, a)| if a > best.1 { (v, a) } else { best });
+    let (worst_vertex, global) =
+        per_vertex
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |best, (v, a)| if a > best.1 { (v, a) } else { best },
+            );
     tracing::debug!(
         vertices = n,
         samples = m,
@@ -137,6 +154,7 @@ pub fn local_asymmetry(
     );
     Ok(LocalAsymmetry {
         per_vertex,
+        per_vertex_rms,
         global,
         worst_vertex: worst_vertex as u32,
         normaliser,
@@ -174,14 +192,17 @@ fn validate(
         )));
     }
     let faces = map.triangles.len();
-    if let Some(t) = map.triangles.iter().position(|t| t.iter().any(|&c| c as usize >= n)) {
+    if let Some(t) = map
+        .triangles
+        .iter()
+        .position(|t| t.iter().any(|&c| c as usize >= n))
+    {
         return Err(ReportError::BadInput(format!(
             "triangle {t} names a vertex beyond the {n} of the embedding"
         )));
     }
-    let bad_point = |p: &SurfacePoint| {
-        p.face as usize >= faces || p.barycentric.iter().any(|w| !w.is_finite())
-    };
+    let bad_point =
+        |p: &SurfacePoint| p.face as usize >= faces || p.barycentric.iter().any(|w| !w.is_finite());
     if let Some(i) = map.sample_images.iter().position(bad_point) {
         return Err(ReportError::BadInput(format!(
             "image of dense sample {i} is not a point of the {faces} triangles"
@@ -257,7 +278,10 @@ mod tests {
     }
 
     fn corner(v: u32, triangles: &[[u32; 3]]) -> SurfacePoint {
-        let face = triangles.iter().position(|t| t[0] == v).unwrap_or(triangles.len() - 1);
+        let face = triangles
+            .iter()
+            .position(|t| t[0] == v)
+            .unwrap_or(triangles.len() - 1);
         let mut barycentric = [0.0; 3];
         let slot = triangles[face].iter().position(|&c| c == v).unwrap();
         barycentric[slot] = 1.0;
@@ -310,7 +334,11 @@ mod tests {
                 .iter()
                 .zip(&sample_images)
                 .map(|(&x, fx)| {
-                    let own = e.distance_between_points(&corner(v as u32, &triangles), &corner(x, &triangles), &triangles);
+                    let own = e.distance_between_points(
+                        &corner(v as u32, &triangles),
+                        &corner(x, &triangles),
+                        &triangles,
+                    );
                     let imaged = e.distance_between_points(&vertex_images[v], fx, &triangles);
                     (own - imaged).abs()
                 })

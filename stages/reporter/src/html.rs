@@ -112,7 +112,11 @@ pub fn report_html(report: &RunReport, exists: impl Fn(&str) -> bool) -> String 
     let run_links = links(&report.run_files, &exists);
     if !run_links.is_empty() {
         let _ = writeln!(page, "<p class=\"files\">{run_links}</p>");
-        for link in report.run_files.iter().filter(|l| is_picture(&l.href) && exists(&l.href)) {
+        for link in report
+            .run_files
+            .iter()
+            .filter(|l| is_picture(&l.href) && exists(&l.href))
+        {
             let _ = writeln!(
                 page,
                 "<img class=\"plot\" src=\"{}\" alt=\"{}\">",
@@ -154,11 +158,18 @@ fn mesh_row(page: &mut String, mesh: &MeshReport, exists: &impl Fn(&str) -> bool
     );
     if let Some(thumb) = mesh.thumbnail.as_deref().filter(|t| exists(t)) {
         let thumb = escape(thumb);
-        let _ = write!(page, "<a href=\"{thumb}\"><img class=\"thumb\" src=\"{thumb}\" alt=\"{id}\"></a>");
+        let _ = write!(
+            page,
+            "<a href=\"{thumb}\"><img class=\"thumb\" src=\"{thumb}\" alt=\"{id}\"></a>"
+        );
     }
     page.push_str("</td><td>");
     if let Some(failure) = &mesh.failure {
-        let _ = write!(page, "<span class=\"failed\">failed: {}</span>", escape(failure));
+        let _ = write!(
+            page,
+            "<span class=\"failed\">failed: {}</span>",
+            escape(failure)
+        );
     } else {
         page.push_str("<table class=\"symmetries\"><tr><th>#</th><th>kind</th><th>distortion</th>\
                        <th>asymmetry</th><th>plane (normal; offset; RMS)</th><th>plane error</th></tr>");

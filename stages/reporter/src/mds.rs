@@ -63,9 +63,17 @@ pub fn classical_mds(distances: MatRef<'_, f64>) -> Result<MdsEmbedding, ReportE
     for (axis, &column) in kept.iter().enumerate() {
         let stretch = values[column].max(0.0).sqrt();
         let largest = (0..m)
-            .max_by(|&a, &b| vectors[(a, column)].abs().total_cmp(&vectors[(b, column)].abs()))
+            .max_by(|&a, &b| {
+                vectors[(a, column)]
+                    .abs()
+                    .total_cmp(&vectors[(b, column)].abs())
+            })
             .unwrap_or(0);
-        let sign = if vectors[(largest, column)] < 0.0 { -1.0 } else { 1.0 };
+        let sign = if vectors[(largest, column)] < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
         for (i, point) in coordinates.iter_mut().enumerate() {
             point[axis] = sign * stretch * vectors[(i, column)];
         }
@@ -110,7 +118,11 @@ mod tests {
             .map(|(i, j)| (d[(i, j)] - e[(i, j)]).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-9, "largest distance error {worst}");
-        assert!((mds.captured - 1.0).abs() < 1e-9, "captured {}", mds.captured);
+        assert!(
+            (mds.captured - 1.0).abs() < 1e-9,
+            "captured {}",
+            mds.captured
+        );
         // Centred at the origin.
         let cx: f64 = mds.coordinates.iter().map(|p| p[0]).sum::<f64>() / 25.0;
         let cy: f64 = mds.coordinates.iter().map(|p| p[1]).sum::<f64>() / 25.0;
@@ -122,7 +134,11 @@ mod tests {
         // The four corners of a regular tetrahedron (all distances 1) need three dimensions.
         let d = Mat::from_fn(4, 4, |i, j| if i == j { 0.0 } else { 1.0 });
         let mds = classical_mds(d.as_ref()).unwrap();
-        assert!((mds.captured - 2.0 / 3.0).abs() < 1e-9, "captured {}", mds.captured);
+        assert!(
+            (mds.captured - 2.0 / 3.0).abs() < 1e-9,
+            "captured {}",
+            mds.captured
+        );
     }
 
     #[test]

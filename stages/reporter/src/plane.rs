@@ -177,8 +177,16 @@ mod tests {
         let angle = plane_angle_degrees(&plane, &truth).to_radians();
         assert!(angle < 1e-9, "angle {angle} rad");
         let signed = dot(plane.normal, normal).signum();
-        assert!((plane.offset - signed * 1.7).abs() < 1e-9, "offset {}", plane.offset);
-        assert!(plane.rms_mirror_distance < 1e-9, "rms {}", plane.rms_mirror_distance);
+        assert!(
+            (plane.offset - signed * 1.7).abs() < 1e-9,
+            "offset {}",
+            plane.offset
+        );
+        assert!(
+            plane.rms_mirror_distance < 1e-9,
+            "rms {}",
+            plane.rms_mirror_distance
+        );
         assert_eq!(plane.pairs, 80);
         // The deterministic sign: the largest component (|−0.8|) made positive.
         assert!(plane.normal[1] > 0.0);

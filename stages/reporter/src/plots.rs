@@ -7,10 +7,10 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use crate::atomic::write_atomically;
 use crate::colour::distortion_colour;
 use crate::render::{Image, png_bytes};
 use crate::{ReportError, font};
-use crate::atomic::write_atomically;
 
 /// The largest threshold of a Princeton error curve (errors relative to √area).
 pub const PRINCETON_MAX_ERROR: f64 = 0.25;
@@ -47,7 +47,11 @@ pub fn symmetry_space_image(
     for (i, p) in panels.iter().enumerate() {
         if p.points.is_empty()
             || p.points.len() != p.distortions.len()
-            || p.points.iter().flatten().chain(p.distortions).any(|x| !x.is_finite())
+            || p.points
+                .iter()
+                .flatten()
+                .chain(p.distortions)
+                .any(|x| !x.is_finite())
         {
             return Err(ReportError::BadInput(format!(
                 "symmetry-space panel {i}: {} points and {} distortions (need equal, at least one, finite)",
@@ -187,7 +191,10 @@ fn draw_dots_and_titles(
         root.draw(&Rectangle::new(
             [
                 (frame.x0 as i32, frame.y0 as i32),
-                ((frame.x0 + frame.size) as i32 - 1, (frame.y0 + frame.size) as i32 - 1),
+                (
+                    (frame.x0 + frame.size) as i32 - 1,
+                    (frame.y0 + frame.size) as i32 - 1,
+                ),
             ],
             BLACK.stroke_width(1),
         ))
@@ -333,12 +340,21 @@ mod tests {
             distortions: &distortions,
         }];
         let image = symmetry_space_image(&panels, 200).unwrap();
-        assert_eq!((image.width, image.height), (200, 200 + TITLE_BAND + LEGEND_BAND));
+        assert_eq!(
+            (image.width, image.height),
+            (200, 200 + TITLE_BAND + LEGEND_BAND)
+        );
         let frame = Frame::fit(&points, 0, TITLE_BAND, 200);
         let (x, y) = frame.to_pixel(points[0]);
-        assert_eq!(image.pixel(x as u32, y as u32), distortion_colour(0.0, 0.0, 1.0));
+        assert_eq!(
+            image.pixel(x as u32, y as u32),
+            distortion_colour(0.0, 0.0, 1.0)
+        );
         let (x, y) = frame.to_pixel(points[3]);
-        assert_eq!(image.pixel(x as u32, y as u32), distortion_colour(1.0, 0.0, 1.0));
+        assert_eq!(
+            image.pixel(x as u32, y as u32),
+            distortion_colour(1.0, 0.0, 1.0)
+        );
         // Halfway between the lowest and the highest dot the background mixes both.
         let (x, y) = frame.to_pixel([-0.5, -0.5]);
         let background = image.pixel(x as u32, y as u32);
@@ -360,11 +376,7 @@ mod tests {
         let image = error_curves_image(&curves, "error curves", (800, 560)).unwrap();
         for i in 0..2 {
             let RGBAColor(r, g, b, _) = Palette99::pick(i).to_rgba();
-            let hits = image
-                .pixels
-                .chunks(3)
-                .filter(|p| p == &[r, g, b])
-                .count();
+            let hits = image.pixels.chunks(3).filter(|p| p == &[r, g, b]).count();
             assert!(hits > 200, "curve {i}: {hits} pixels of its colour");
         }
     }

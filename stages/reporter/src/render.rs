@@ -97,7 +97,10 @@ impl Default for RenderParams {
 }
 
 /// The cameras of `views` from the principal axes of `positions`.
-pub fn principal_cameras(positions: &[[f64; 3]], views: &[View]) -> Result<Vec<Camera>, ReportError> {
+pub fn principal_cameras(
+    positions: &[[f64; 3]],
+    views: &[View],
+) -> Result<Vec<Camera>, ReportError> {
     let n = positions.len().max(1) as f64;
     let centre: [f64; 3] = std::array::from_fn(|k| positions.iter().map(|p| p[k]).sum::<f64>() / n);
     let covariance = Mat::from_fn(3, 3, |r, c| {
@@ -159,7 +162,13 @@ pub fn draw_mesh(
     }
     let projected: Vec<[f64; 3]> = positions
         .iter()
-        .map(|&p| [dot(p, camera.right), dot(p, camera.up), dot(p, camera.toward)])
+        .map(|&p| {
+            [
+                dot(p, camera.right),
+                dot(p, camera.up),
+                dot(p, camera.toward),
+            ]
+        })
         .collect();
     let (lo, hi) = projected.iter().fold(
         ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
@@ -170,7 +179,10 @@ pub fn draw_mesh(
             )
         },
     );
-    let usable = [width as f64 * (1.0 - 2.0 * margin), height as f64 * (1.0 - 2.0 * margin)];
+    let usable = [
+        width as f64 * (1.0 - 2.0 * margin),
+        height as f64 * (1.0 - 2.0 * margin),
+    ];
     let extent = [(hi[0] - lo[0]).max(1e-300), (hi[1] - lo[1]).max(1e-300)];
     let scale = (usable[0] / extent[0]).min(usable[1] / extent[1]);
     let mid = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
@@ -207,18 +219,31 @@ pub fn draw_mesh(
             continue;
         }
         let min_x = a[0].min(b[0]).min(c[0]).floor().max(x0 as f64) as u32;
-        let max_x = a[0].max(b[0]).max(c[0]).ceil().min((x0 + width) as f64 - 1.0) as i64;
+        let max_x = a[0]
+            .max(b[0])
+            .max(c[0])
+            .ceil()
+            .min((x0 + width) as f64 - 1.0) as i64;
         let min_y = a[1].min(b[1]).min(c[1]).floor().max(y0 as f64) as u32;
-        let max_y = a[1].max(b[1]).max(c[1]).ceil().min((y0 + height) as f64 - 1.0) as i64;
+        let max_y = a[1]
+            .max(b[1])
+            .max(c[1])
+            .ceil()
+            .min((y0 + height) as f64 - 1.0) as i64;
         for py in min_y as i64..=max_y {
             for px in min_x as i64..=max_x {
                 let p = [px as f64 + 0.5, py as f64 + 0.5, 0.0];
-                let w = [edge(b, c, p) / area, edge(c, a, p) / area, edge(a, b, p) / area];
+                let w = [
+                    edge(b, c, p) / area,
+                    edge(c, a, p) / area,
+                    edge(a, b, p) / area,
+                ];
                 if w.iter().any(|&x| x < 0.0) {
                     continue;
                 }
                 let z = w[0] * a[2] + w[1] * b[2] + w[2] * c[2];
-                let slot = (py as usize - y0 as usize) * width as usize + (px as usize - x0 as usize);
+                let slot =
+                    (py as usize - y0 as usize) * width as usize + (px as usize - x0 as usize);
                 if z <= depth[slot] {
                     continue;
                 }
@@ -252,7 +277,10 @@ pub fn render_views(
         params.view_height + params.caption_height,
         params.background,
     );
-    for (i, camera) in principal_cameras(positions, &params.views)?.iter().enumerate() {
+    for (i, camera) in principal_cameras(positions, &params.views)?
+        .iter()
+        .enumerate()
+    {
         draw_mesh(
             &mut image,
             (
@@ -415,18 +443,38 @@ mod tests {
             [1.0, 0.0, 1.0],
             [0.0, 1.0, 1.0],
         ];
-        let colours = [[0, 0, 255], [0, 0, 255], [0, 0, 255], [0, 255, 0], [0, 255, 0], [0, 255, 0]];
+        let colours = [
+            [0, 0, 255],
+            [0, 0, 255],
+            [0, 0, 255],
+            [0, 255, 0],
+            [0, 255, 0],
+            [0, 255, 0],
+        ];
         for order in [[[0, 1, 2], [3, 4, 5]], [[3, 4, 5], [0, 1, 2]]] {
             let mut image = Image::filled(50, 50, [255, 255, 255]);
-            draw_mesh(&mut image, (0, 0, 50, 50), &FACING, &positions, &order, &colours, 0.0)
-                .unwrap();
+            draw_mesh(
+                &mut image,
+                (0, 0, 50, 50),
+                &FACING,
+                &positions,
+                &order,
+                &colours,
+                0.0,
+            )
+            .unwrap();
             assert_eq!(image.pixel(5, 45), [0, 255, 0]);
         }
     }
 
     #[test]
     fn caption_and_views_fill_their_bands() {
-        let positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 0.5]];
+        let positions = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 2.0, 0.0],
+            [0.0, 0.0, 0.5],
+        ];
         let triangles = [[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]];
         let params = RenderParams::default();
         let image = render_views(

@@ -1,0 +1,217 @@
+//! Whole-chain check of local asymmetry (eq. 8, fig. 3) on a real mesh: `topology/human.off`
+//! with one hand stretched. The coarse search and GMDS find the reflection; its local
+//! asymmetry must peak at the stretched hand (as fig. 3) and stay low elsewhere. Runs in about
+//! 6 s on 2 cores; skips when the shared meshes are absent.
+
+use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_gmds::{GmdsParams, Surface, refine};
+use diffsym_reporter::{MapImages, local_asymmetry, sample_diameter};
+use diffsym_search::SymmetryKind;
+use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use faer::Par;
+
+/// Euclidean radius of the stretched region around the hand tip, in input units (the body
+/// is 2 units tall).
+const HAND_RADIUS: f64 = 0.16;
+/// How much the hand is stretched about its centre.
+const STRETCH: f64 = 1.6;
+
+/// Stretches the hand whose tip is the vertex farthest along `side` (+1 or −1) of the
+/// mesh's middle principal axis (the arm span of a standing figure): vertices within
+/// [`HAND_RADIUS`] of the tip move away from the region's centroid by up to [`STRETCH`],
+/// blended smoothly to nothing at the rim. Returns the tip and the moved vertices' flags.
+fn stretch_hand(positions: &mut [[f64; 3]], side: f64) -> (usize, Vec<bool>) {
+    let n = positions.len() as f64;
+    let centre: [f64; 3] = std::array::from_fn(|k| positions.iter().map(|p| p[k]).sum::<f64>() / n);
+    let covariance = faer::Mat::from_fn(3, 3, |r, c| {
+        positions
+            .iter()
+            .map(|p| (p[r] - centre[r]) * (p[c] - centre[c]))
+            .sum::<f64>()
+            / n
+    });
+    let eigen = covariance.self_adjoint_eigen(faer::Side::Lower).unwrap();
+    let span = [eigen.U()[(0, 1)], eigen.U()[(1, 1)], eigen.U()[(2, 1)]];
+    let along = |p: &[f64; 3]| side * (0..3).map(|k| (p[k] - centre[k]) * span[k]).sum::<f64>();
+    let tip = (0..positions.len())
+        .max_by(|&a, &b| along(&positions[a]).total_cmp(&along(&positions[b])))
+        .unwrap();
+    let tip_at = positions[tip];
+    let distance = |p: &[f64; 3]| {
+        (0..3)
+            .map(|k| (p[k] - tip_at[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let inside: Vec<bool> = positions
+        .iter()
+        .map(|p| distance(p) < HAND_RADIUS)
+        .collect();
+    let count = inside.iter().filter(|&&i| i).count() as f64;
+    let hand_centre: [f64; 3] = std::array::from_fn(|k| {
+        positions
+            .iter()
+            .zip(&inside)
+            .filter(|(_, i)| **i)
+            .map(|(p, _)| p[k])
+            .sum::<f64>()
+            / count
+    });
+    for p in positions.iter_mut() {
+        let r = distance(p) / HAND_RADIUS;
+        if r < 1.0 {
+            let blend = (1.0 - r * r).powi(2);
+            let factor = 1.0 + (STRETCH - 1.0) * blend;
+            for k in 0..3 {
+                p[k] = hand_centre[k] + factor * (p[k] - hand_centre[k]);
+            }
+        }
+    }
+    (tip, inside)
+}
+
+#[test]
+fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        eprintln!("skipped: shared meshes not found (set DIFFSYM_DATA)");
+        return;
+    };
+    let path = data.join("topology/human.off");
+    if !path.is_file() {
+        eprintln!("skipped: {} is absent", path.display());
+        return;
+    }
+    let clock = std::time::Instant::now();
+    let mut mesh = diffsym_loader::load_mesh(&path).unwrap();
+    let original = mesh.positions.clone();
+    let (tip, _) = stretch_hand(&mut mesh.positions, 1.0);
+    // The other hand, found the same way on the untouched copy, for comparison.
+    let (other_tip, _) = stretch_hand(&mut original.clone(), -1.0);
+    // "At the hand": within twice the stretched radius of its tip, i.e. the hand with its
+    // wrist, where the blend to the unmoved arm changes lengths the most (measured: the peak
+    // sits there, 0.25 from the tip).
+    let near = |v: usize, t: usize| {
+        (0..3)
+            .map(|k| (original[v][k] - original[t][k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            < 2.0 * HAND_RADIUS
+    };
+    let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
+    let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
+    let params = CoarseParams::default();
+    let coarse = coarse_symmetries(
+        &mesh.positions,
+        &mesh.triangles,
+        &operators,
+        &basis,
+        &params,
+        Par::Seq,
+    )
+    .unwrap();
+    let reflection = coarse
+        .result
+        .symmetries
+        .iter()
+        .find(|s| s.kind == SymmetryKind::Reflection)
+        .expect("the search finds the reflection of the stretched human");
+    let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
+    let samples = coarse.sampling.points.clone();
+    let initial: Vec<SurfacePoint> = reflection
+        .dense_map
+        .iter()
+        .map(|&q| surface.vertex_point(samples[q as usize]).unwrap())
+        .collect();
+    let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
+    let refined = refine(
+        &embedding,
+        &surface,
+        &samples,
+        &initial,
+        &GmdsParams::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    // Every vertex goes where its nearest dense sample goes (a piecewise-constant dense map).
+    let vertex_images: Vec<SurfacePoint> = coarse
+        .sampling
+        .nearest
+        .iter()
+        .map(|&s| refined.images[s as usize])
+        .collect();
+    let normaliser = sample_diameter(&embedding, coarse.sampling.representatives());
+    let asymmetry_clock = std::time::Instant::now();
+    let asymmetry = local_asymmetry(
+        &embedding,
+        MapImages {
+            triangles: &mesh.triangles,
+            samples: &samples,
+            sample_images: &refined.images,
+            vertex_images: &vertex_images,
+        },
+        normaliser,
+        Par::Seq,
+    )
+    .unwrap();
+    let asymmetry_seconds = asymmetry_clock.elapsed().as_secs_f64();
+    let n = mesh.positions.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| asymmetry.per_vertex[b].total_cmp(&asymmetry.per_vertex[a]));
+    let top = &order[..n / 100];
+    let in_stretched = top.iter().filter(|&&v| near(v, tip)).count();
+    let in_other = top.iter().filter(|&&v| near(v, other_tip)).count();
+    let median = |pick: &dyn Fn(usize) -> bool| {
+        let mut values: Vec<f64> = (0..n)
+            .filter(|&v| pick(v))
+            .map(|v| asymmetry.per_vertex[v])
+            .collect();
+        values.sort_by(f64::total_cmp);
+        values[values.len() / 2]
+    };
+    let hand_median = median(&|v| near(v, tip));
+    let body_median = median(&|v| !near(v, tip) && !near(v, other_tip));
+    println!(
+        "human, right hand stretched {STRETCH}x within {HAND_RADIUS}: reflection distortion {:.4}, \
+         {} samples; global asymmetry {:.4} at vertex {} (stretched hand: {}); top 1 % ({} vertices): \
+         {in_stretched} in the stretched hand, {in_other} in the other; median asymmetry hand {:.4} \
+         vs body {:.4}; eq. 8 took {asymmetry_seconds:.3} s, the whole test {:.1} s",
+        reflection.distortion,
+        samples.len(),
+        asymmetry.global,
+        asymmetry.worst_vertex,
+        near(asymmetry.worst_vertex as usize, tip),
+        top.len(),
+        hand_median,
+        body_median,
+        clock.elapsed().as_secs_f64()
+    );
+    let mut by_rms: Vec<usize> = (0..n).collect();
+    by_rms.sort_by(|&a, &b| asymmetry.per_vertex_rms[b].total_cmp(&asymmetry.per_vertex_rms[a]));
+    let rms_in_stretched = by_rms[..top.len()]
+        .iter()
+        .filter(|&&v| near(v, tip))
+        .count();
+    println!("L2 form: {rms_in_stretched} of the top 1 % in the stretched hand");
+    // Measured: the peak at the stretched hand's wrist, 99 of the top 100 there and 0 at the
+    // other hand (eq. 8), 100 of 100 in the L2 form; median 0.343 against 0.094 on the body.
+    // Unstretched, the same chain's peak lies elsewhere (the other hand and the head) and the
+    // hand's median is 0.102 against 0.093.
+    assert!(
+        near(asymmetry.worst_vertex as usize, tip),
+        "the largest asymmetry is not at the stretched hand"
+    );
+    assert!(
+        in_stretched >= top.len() * 9 / 10 && in_other == 0,
+        "{in_stretched} of the {} most asymmetric vertices at the stretched hand, {in_other} at the other",
+        top.len()
+    );
+    assert!(
+        rms_in_stretched >= top.len() * 9 / 10,
+        "L2 form: {rms_in_stretched} of the top {} at the stretched hand",
+        top.len()
+    );
+    assert!(
+        hand_median > 3.0 * body_median,
+        "the stretched hand's median asymmetry {hand_median:.4} is not 3x the body's {body_median:.4}"
+    );
+}
