@@ -15,9 +15,12 @@
 //!   eigen (through the cache) → reporter, resumable by content key.
 //! - [`watch`]: the `diffsym watch` ingest daemon: notify + rescan intake, stability rule,
 //!   fsync'd journal, HTTP `/healthz` `/status` `/metrics`, feeding [`pipeline::run_stream`].
+//! - [`evaluate`]: `diffsym eval`, a results folder scored against ground truth (d_C,
+//!   Princeton curve, correspondence rate) with `diffsym_evaluation`.
 //! - `src/main.rs`: the `diffsym` command line.
 
 pub mod cache;
+pub mod evaluate;
 pub mod inputs;
 pub mod pipeline;
 pub mod runtime;

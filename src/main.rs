@@ -124,6 +124,9 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+    /// Score symmetry maps against ground truth: d_C (eq. 23), the Princeton error curve
+    /// (eval.csv, curves.csv), the correspondence rate; per mesh and aggregated.
+    Eval(diffsym::evaluate::EvalArgs),
     /// Run every stage on the built-in demo figure (a shape with a known reflection).
     Demo {
         /// Where to write the demo mesh and its summary.
@@ -265,6 +268,7 @@ fn main() -> ExitCode {
             metrics.as_deref(),
         ),
         Command::Demo { out, eigen } => demo(&out, &eigen, par),
+        Command::Eval(args) => eval_command(&args, par),
         Command::Watch {
             dir,
             out,
@@ -305,6 +309,21 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `diffsym eval`: the table (or JSON) on stdout; failure when any mesh failed.
+fn eval_command(args: &diffsym::evaluate::EvalArgs, par: Par) -> Result<ExitCode> {
+    let report = diffsym::evaluate::run_eval(args, par)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", diffsym::evaluate::render_table(&report));
+    }
+    Ok(if report.failures.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 fn inspect(files: &[PathBuf], json: bool) -> Result<ExitCode> {

@@ -1,0 +1,206 @@
+//! Scoring on a real mesh with ground truth (SHREC'16 kid01: 8,608 vertices, glued contacts,
+//! zeros for vertices without a partner). Skips with a printed reason when the shared data
+//! folder is absent.
+
+use std::path::Path;
+
+use diffsym_evaluation::EvaluationError;
+use diffsym_evaluation::maps::{IndexBase, PredictedMap, read_corr, read_truth};
+use diffsym_evaluation::score::{MeshScore, ScoreParams, ScoringMesh, score};
+use faer::Par;
+
+const MESH: &str = "shrec16/kid01.off";
+
+/// The mesh, its ground truth over input vertices, and its raw triangles (input indices,
+/// one per input face: the file is all triangles).
+struct Setup {
+    mesh: ScoringMesh,
+    truth: Vec<Option<u32>>,
+    faces: Vec<[u32; 3]>,
+}
+
+fn setup() -> Option<Setup> {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        println!("skipped: no shared data folder (set DIFFSYM_DATA)");
+        return None;
+    };
+    let path = data.join(MESH);
+    let truth_path = diffsym_loader::ground_truth::SymmetryGroundTruth::path_for(&data, MESH);
+    let mesh = ScoringMesh::load(&path).unwrap();
+    let truth = read_truth(&truth_path, IndexBase::One, mesh.input_vertices, &path).unwrap();
+    let raw = diffsym_loader::read_mesh(&path).unwrap();
+    assert_eq!(
+        raw.triangles.len(),
+        raw.input_faces,
+        "{MESH} is all triangles"
+    );
+    Some(Setup {
+        mesh,
+        truth,
+        faces: raw.triangles,
+    })
+}
+
+fn params() -> ScoreParams {
+    ScoreParams {
+        samples: Some(500),
+        ..ScoreParams::default()
+    }
+}
+
+fn score_vertices(setup: &Setup, images: Vec<Option<u32>>) -> MeshScore {
+    let map = PredictedMap::Vertices(images);
+    score(
+        &setup.mesh,
+        &setup.truth,
+        &map,
+        Path::new("map.txt"),
+        &params(),
+        Par::Seq,
+    )
+    .unwrap()
+}
+
+/// The truth as a `.corr` file: each partner as the corner of a face it is in, weight 1.
+fn truth_as_corr(setup: &Setup) -> String {
+    let mut face_of = vec![None; setup.mesh.input_vertices];
+    for (f, tri) in setup.faces.iter().enumerate() {
+        for (corner, &v) in tri.iter().enumerate() {
+            face_of[v as usize].get_or_insert((f, corner));
+        }
+    }
+    setup
+        .truth
+        .iter()
+        .enumerate()
+        .map(|(v, partner)| {
+            let (face, corner) = face_of[partner.unwrap_or(v as u32) as usize].unwrap();
+            let mut w = [0.0; 3];
+            w[corner] = 1.0;
+            format!("{} {} {} {}\n", face + 1, w[0], w[1], w[2])
+        })
+        .collect()
+}
+
+#[test]
+fn ground_truth_scored_as_its_own_prediction_is_perfect() {
+    let Some(setup) = setup() else { return };
+    let s = score_vertices(&setup, setup.truth.clone());
+    println!(
+        "{MESH}: truth as prediction: d_C {}, scored {}, left out {:?}, diameter {:.4}",
+        s.d_c, s.scored, s.left_out, s.diameter
+    );
+    assert_eq!(s.scored, 500);
+    assert!(
+        s.left_out.no_partner > 0,
+        "kid01 has vertices without a partner"
+    );
+    assert_eq!(
+        s.eligible + s.left_out.no_partner + s.left_out.dropped_by_cleaning,
+        setup.mesh.input_vertices
+    );
+    assert!(s.d_c.abs() < 1e-12, "d_C {}", s.d_c);
+    assert!(s.curve.fractions.iter().all(|&f| f == 1.0), "{:?}", s.curve);
+    assert_eq!(s.correspondence_rate, 1.0);
+    // Measured 1.283 (unit area): a standing child about 1.3 times as tall as √area.
+    assert!(
+        s.diameter > 1.0 && s.diameter < 1.6,
+        "diameter {}",
+        s.diameter
+    );
+}
+
+#[test]
+fn identity_scored_against_the_reflection_is_far_off() {
+    let Some(setup) = setup() else { return };
+    let identity = (0..setup.mesh.input_vertices as u32).map(Some).collect();
+    let s = score_vertices(&setup, identity);
+    println!(
+        "{MESH}: identity against the reflection: d_C {:.4}, within 0.1 {:.3}, Kim {:.3}",
+        s.d_c, s.within_0_1, s.correspondence_rate
+    );
+    // Measured d_C 0.302, Kim rate 0.218 (500 vertices): a limb's partner is the other
+    // limb, a third of the diameter away; only vertices near the plane of symmetry score.
+    assert!(s.d_c > 0.15, "d_C {}", s.d_c);
+    assert!(
+        s.correspondence_rate < 0.4,
+        "Kim rate {}",
+        s.correspondence_rate
+    );
+}
+
+#[test]
+fn a_map_off_by_one_edge_is_close_but_not_exact() {
+    let Some(setup) = setup() else { return };
+    // Each partner replaced by the next corner of the first face it is in: one edge away.
+    let mut neighbour = vec![None; setup.mesh.input_vertices];
+    for tri in &setup.faces {
+        for c in 0..3 {
+            neighbour[tri[c] as usize].get_or_insert(tri[(c + 1) % 3]);
+        }
+    }
+    let shifted = setup
+        .truth
+        .iter()
+        .map(|p| p.and_then(|p| neighbour[p as usize]))
+        .collect();
+    let s = score_vertices(&setup, shifted);
+    let h = diffsym_distance::HeatGeodesic::new(
+        &setup.mesh.mesh.positions,
+        &setup.mesh.mesh.triangles,
+        &setup.mesh.operators,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap()
+    .mean_edge();
+    println!(
+        "{MESH}: one edge off: d_C {:.5}, mean error {:.5}, mean edge {h:.5}",
+        s.d_c, s.mean_error
+    );
+    // The heat method sets one-ring distances to the exact edge lengths, so the mean error
+    // is the mean length of the edges used, near the mesh's mean edge.
+    assert!(
+        s.mean_error > 0.5 * h && s.mean_error < 2.0 * h,
+        "{} vs {h}",
+        s.mean_error
+    );
+    // Measured d_C 0.0099 (mean error 0.0126 against a mean edge of 0.0135).
+    assert!(s.d_c > 0.005 && s.d_c < 0.02, "d_C {}", s.d_c);
+    assert_eq!(s.curve.fractions[0], 0.0, "no image is exact");
+    assert_eq!(s.correspondence_rate, 1.0);
+}
+
+#[test]
+fn a_corr_file_is_scored_like_the_vertex_map_and_a_bad_line_is_named() {
+    let Some(setup) = setup() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let corr = dir.path().join("best.corr");
+    let text = truth_as_corr(&setup);
+    std::fs::write(&corr, &text).unwrap();
+    let points = read_corr(&corr, setup.mesh.input_vertices, setup.mesh.input_faces()).unwrap();
+    let map = PredictedMap::SurfacePoints(points);
+    let s = score(&setup.mesh, &setup.truth, &map, &corr, &params(), Par::Seq).unwrap();
+    assert!(s.d_c.abs() < 1e-12, "d_C {}", s.d_c);
+    assert!(s.curve.fractions.iter().all(|&f| f == 1.0), "{:?}", s.curve);
+
+    let mut lines: Vec<&str> = text.lines().collect();
+    let out_of_range = format!("{} 1 0 0", setup.faces.len() + 1);
+    lines[99] = &out_of_range;
+    std::fs::write(&corr, lines.join("\n")).unwrap();
+    let e = read_corr(&corr, setup.mesh.input_vertices, setup.mesh.input_faces()).unwrap_err();
+    assert!(matches!(e, EvaluationError::Parse { line: 100, .. }), "{e}");
+    assert!(
+        e.to_string()
+            .contains("best.corr:100: face 17151 out of range"),
+        "{e}"
+    );
+    lines[99] = "12 0.5 zero 0.5";
+    std::fs::write(&corr, lines.join("\n")).unwrap();
+    let e = read_corr(&corr, setup.mesh.input_vertices, setup.mesh.input_faces()).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("best.corr:100: weight \"zero\" is not a number"),
+        "{e}"
+    );
+}
