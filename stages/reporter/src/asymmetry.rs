@@ -329,7 +329,7 @@ mod tests {
             vertex_images: &vertex_images,
         };
         let a = local_asymmetry(&e, map, 2.0, Par::Seq).unwrap();
-        for v in 0..n {
+        for (v, image) in vertex_images.iter().enumerate() {
             let direct = samples
                 .iter()
                 .zip(&sample_images)
@@ -339,7 +339,7 @@ mod tests {
                         &corner(x, &triangles),
                         &triangles,
                     );
-                    let imaged = e.distance_between_points(&vertex_images[v], fx, &triangles);
+                    let imaged = e.distance_between_points(image, fx, &triangles);
                     (own - imaged).abs()
                 })
                 .fold(0.0, f64::max)

@@ -163,9 +163,9 @@ mod tests {
 
     #[test]
     fn recovers_a_known_plane_from_exact_mirrors() {
-        let raw = [0.3, -0.8, 0.52];
-        let length = (raw[0] * raw[0] + raw[1] * raw[1] + raw[2] * raw[2]) as f64;
-        let normal = raw.map(|x: f64| x / length.sqrt());
+        let raw: [f64; 3] = [0.3, -0.8, 0.52];
+        let length = raw[0] * raw[0] + raw[1] * raw[1] + raw[2] * raw[2];
+        let normal = raw.map(|x| x / length.sqrt());
         let (positions, pairs) = mirrored(normal, 1.7);
         let plane = fit_reflection_plane(&positions, &pairs).unwrap();
         let truth = ReflectionPlane {

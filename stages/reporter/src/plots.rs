@@ -161,8 +161,8 @@ fn paint_background(
             }
             let c = distortion_colour(weighted / total, low, high);
             let i = 3 * (y as usize * image.width as usize + x as usize);
-            for k in 0..3 {
-                image.pixels[i + k] = (0.55 * c[k] as f64 + 0.45 * 255.0) as u8;
+            for (pixel, channel) in image.pixels[i..i + 3].iter_mut().zip(c) {
+                *pixel = (0.55 * channel as f64 + 0.45 * 255.0) as u8;
             }
         }
     }
@@ -211,7 +211,7 @@ fn draw_dots_and_titles(
                 .map_err(|e| fail(e.to_string()))?;
         }
     }
-    let legend = format!("distortion: red {low:.4} (lowest) to blue {high:.4} (highest)");
+    let legend = format!("distortion: red {low:.4} to blue {high:.4}");
     root.draw_text(&legend, &text, (8, (height - LEGEND_BAND + 5) as i32))
         .map_err(|e| fail(e.to_string()))?;
     root.present().map_err(|e| fail(e.to_string()))

@@ -57,7 +57,8 @@ pub struct Camera {
 }
 
 /// Which side of the mesh a view shows, relative to its principal axes (largest variance
-/// drawn upwards, least variance towards the viewer in the front view).
+/// drawn upwards, least variance towards the viewer in the front view; each axis signed so
+/// that its largest world coordinate is positive).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum View {
     /// Looking along the axis of least variance.
@@ -114,7 +115,15 @@ pub fn principal_cameras(
         .self_adjoint_eigen(Side::Lower)
         .map_err(|_| ReportError::Eigen("the render's principal axes"))?;
     let u = eigen.U();
-    let axis = |c: usize| [u[(0, c)], u[(1, c)], u[(2, c)]];
+    // Each axis signed so its largest world component is positive: meshes stored y-up or
+    // z-up come out upright.
+    let axis = |c: usize| {
+        let a = [u[(0, c)], u[(1, c)], u[(2, c)]];
+        let largest = (0..3)
+            .max_by(|&i, &j| a[i].abs().total_cmp(&a[j].abs()))
+            .unwrap_or(0);
+        if a[largest] < 0.0 { a.map(|x| -x) } else { a }
+    };
     // Ascending eigenvalues: column 2 is the longest axis, column 0 the shortest.
     let (long, middle, short) = (axis(2), axis(1), axis(0));
     Ok(views

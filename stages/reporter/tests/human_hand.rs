@@ -1,7 +1,8 @@
 //! Whole-chain check of local asymmetry (eq. 8, fig. 3) on a real mesh: `topology/human.off`
 //! with one hand stretched. The coarse search and GMDS find the reflection; its local
 //! asymmetry must peak at the stretched hand (as fig. 3) and stay low elsewhere. Runs in about
-//! 6 s on 2 cores; skips when the shared meshes are absent.
+//! 6 s on 2 cores; skips when the shared meshes are absent. With `DIFFSYM_REPORT_PICTURES`
+//! naming a folder it also leaves the heat map there as PNG and PLY, to look at.
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{GmdsParams, Surface, refine};
@@ -192,6 +193,33 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
         .filter(|&&v| near(v, tip))
         .count();
     println!("L2 form: {rms_in_stretched} of the top 1 % in the stretched hand");
+    if let Some(folder) = std::env::var_os("DIFFSYM_REPORT_PICTURES") {
+        let folder = std::path::PathBuf::from(folder);
+        let colours =
+            diffsym_reporter::colour::asymmetry_colours(&asymmetry.per_vertex, asymmetry.global);
+        let caption = [format!(
+            "local asymmetry (eq. 8) of the reflection, max {:.4} (deep blue)",
+            asymmetry.global
+        )];
+        let image = diffsym_reporter::render::render_views(
+            &mesh.positions,
+            &mesh.triangles,
+            &colours,
+            &caption,
+            &Default::default(),
+        )
+        .unwrap();
+        diffsym_reporter::render::write_png(&folder.join("human-hand-asymmetry.png"), &image)
+            .unwrap();
+        diffsym_reporter::ply::write_coloured_ply(
+            &folder.join("human-hand-asymmetry.ply"),
+            &mesh.positions,
+            &mesh.triangles,
+            &colours,
+            "local asymmetry of the reflection",
+        )
+        .unwrap();
+    }
     // Measured: the peak at the stretched hand's wrist, 99 of the top 100 there and 0 at the
     // other hand (eq. 8), 100 of 100 in the L2 form; median 0.343 against 0.094 on the body.
     // Unstretched, the same chain's peak lies elsewhere (the other hand and the head) and the
