@@ -21,8 +21,8 @@ use diffsym_reporter::{
 };
 use faer::{Mat, Par};
 
-/// The demo figure with its exact mirror map, embedding and every derived item the
-/// reporter writes.
+/// The demo figure (cleaned-mesh positions and triangles), its exact mirror map and its
+/// diffusion embedding.
 struct Demo {
     positions: Vec<[f64; 3]>,
     triangles: Vec<[u32; 3]>,
