@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
 
 use crate::connectivity::edge_key;
-use crate::{Perturbation, PerturbError, PerturbParams, VertexOrigin, carry_symmetry, perturb};
+use crate::{PerturbError, PerturbParams, Perturbation, VertexOrigin, carry_symmetry, perturb};
 
 /// Writes a file through `write` into a temporary file beside `path`, then renames it over
 /// `path`.
@@ -114,7 +114,11 @@ pub fn read_vertex_map(path: &Path) -> Result<Vec<VertexOrigin>, PerturbError> {
             ["-1", nearest] => VertexOrigin::New {
                 nearest: index(nearest)?,
             },
-            _ => return Err(fail(format!("expected `INDEX` or `-1 NEAREST`, got {line:?}"))),
+            _ => {
+                return Err(fail(format!(
+                    "expected `INDEX` or `-1 NEAREST`, got {line:?}"
+                )));
+            }
         });
     }
     Ok(origin)
@@ -175,11 +179,13 @@ pub fn output_paths(output: &Path) -> Result<[PathBuf; 3], PerturbError> {
     let is_off = output
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("off"));
-    let stem = output.file_stem().filter(|_| is_off).ok_or_else(|| {
-        PerturbError::OutputExtension {
-            path: output.to_owned(),
-        }
-    })?;
+    let stem =
+        output
+            .file_stem()
+            .filter(|_| is_off)
+            .ok_or_else(|| PerturbError::OutputExtension {
+                path: output.to_owned(),
+            })?;
     let beside = |suffix: &str| {
         let mut name = stem.to_os_string();
         name.push(suffix);
@@ -253,7 +259,10 @@ pub fn perturb_file(request: &FileRequest) -> Result<FileOutputs, PerturbError> 
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let header = vec![
-        format!("diffsym perturb vertex map of {name} (seed {})", request.params.seed),
+        format!(
+            "diffsym perturb vertex map of {name} (seed {})",
+            request.params.seed
+        ),
         "one line per vertex of the perturbed mesh, in order:".into(),
         "  I     the input vertex I (0-based), at the same position".into(),
         "  -1 J  a new vertex on an old edge; J the nearest input vertex".into(),
@@ -270,7 +279,11 @@ pub fn perturb_file(request: &FileRequest) -> Result<FileOutputs, PerturbError> 
         input_triangles: mesh.triangles.len(),
         vertices: perturbation.positions.len(),
         triangles: perturbation.triangles.len(),
-        new_vertices: perturbation.origin.iter().filter(|o| o.kept().is_none()).count(),
+        new_vertices: perturbation
+            .origin
+            .iter()
+            .filter(|o| o.kept().is_none())
+            .count(),
         euler_characteristic_before: euler[0],
         euler_characteristic_after: euler[1],
         contacts: &perturbation.contacts,
@@ -315,7 +328,10 @@ mod tests {
         assert_eq!(read_vertex_map(&path).unwrap(), origin);
         std::fs::write(&path, "# h\n3\n-1\n").unwrap();
         let e = read_vertex_map(&path).unwrap_err().to_string();
-        assert!(e.ends_with(":3: \"-1\" is not a vertex index: invalid digit found in string"), "{e}");
+        assert!(
+            e.ends_with(":3: \"-1\" is not a vertex index: invalid digit found in string"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -8,9 +8,11 @@
 //!    screen: it over-estimates geodesics, so a detour it reports is at least that long
 //!    up to the ~10 % edge-graph error.
 //! 2. **Choosing.** Candidates are taken by increasing gap, each end at least half the
-//!    minimum detour (in space) from the ends chosen before; with a mirror map given, a
-//!    contact that its own mirror image would nearly repeat, or that repeats the mirror image
-//!    of one chosen before, is skipped, so the noise breaks the symmetry.
+//!    minimum detour (in space) from the ends chosen before; with
+//!    [`ContactParams::asymmetric`] and a mirror map, a contact that its own mirror image
+//!    would nearly repeat, or that repeats the mirror image of one chosen before, is skipped,
+//!    so the noise breaks the symmetry. (On TOSCA's horse and cat every screened contact joins
+//!    two mirror legs, so this is off by default.)
 //! 3. **Gluing.** Around each end a patch of faces is grown by distance from the end until
 //!    the contact radius, keeping it a topological disk (a face is added only when it meets
 //!    the patch in one edge and a new vertex, or in two edges), touching only interior
@@ -40,9 +42,13 @@ pub struct ContactParams {
     pub max_gap: f64,
     /// Smallest edge-graph distance between the two ends: what makes the handle a short cut.
     pub min_detour: f64,
-    /// Vertices drawn as screening starts (more finds closer contacts, each costs one capped
-    /// Dijkstra search).
+    /// Vertices drawn as screening starts (more finds more and closer contacts; each costs
+    /// two capped Dijkstra searches).
     pub screened_vertices: usize,
+    /// With a mirror map: skip contacts that their own mirror image nearly repeats (both ends'
+    /// partners within the max gap of the other end, like knees glued together) and contacts
+    /// that repeat the mirror image of one chosen before, so the noise breaks the symmetry.
+    pub asymmetric: bool,
 }
 
 impl Default for ContactParams {
@@ -52,7 +58,8 @@ impl Default for ContactParams {
             size: 0.02,
             max_gap: 0.1,
             min_detour: 0.3,
-            screened_vertices: 64,
+            screened_vertices: 256,
+            asymmetric: false,
         }
     }
 }
@@ -220,7 +227,10 @@ fn grow_patch(
     let mut in_patch: HashSet<u32> = HashSet::new();
     let mut vertex_uses: HashMap<u32, u32> = HashMap::new();
     let mut heap = BinaryHeap::new();
-    heap.push(Reverse((0f64.to_bits(), *connectivity.faces_of(centre).first()?)));
+    heap.push(Reverse((
+        0f64.to_bits(),
+        *connectivity.faces_of(centre).first()?,
+    )));
     while let Some(Reverse((bits, f))) = heap.pop() {
         if f64::from_bits(bits) > radius {
             break;
@@ -299,9 +309,15 @@ fn grow_patch(
     })
 }
 
+/// How far apart the walked shares of the two rims may get while zipping the band: any bound
+/// below 1/2 keeps a rim from being walked once round while the other stands still (which
+/// would make a rung twice); above 1/3 so the balancing step always satisfies it.
+const BAND_BALANCE: f64 = 0.4;
+
 /// The band joining two rims (each in its removed patch's orientation): `p` walked forward,
-/// `q` backward, from their closest pair, adding the shorter rung each step, so every rim
-/// edge is used opposite to its kept face and the band's own rungs opposite to each other.
+/// `q` backward, from their closest pair, adding the shorter rung each step (within
+/// [`BAND_BALANCE`]), so every rim edge is used opposite to its kept face and every rung twice,
+/// in opposite directions.
 fn band(p: &[u32], q: &[u32], positions: &[[f64; 3]]) -> Vec<[u32; 3]> {
     let (m, n) = (p.len(), q.len());
     let at = |v: u32| positions[v as usize];
@@ -319,9 +335,18 @@ fn band(p: &[u32], q: &[u32], positions: &[[f64; 3]]) -> Vec<[u32; 3]> {
     while i < m || j < n {
         let (pi, pi1) = (p[(i0 + i) % m], p[(i0 + i + 1) % m]);
         let (qj, qj1) = (q[(j0 + n - j % n) % n], q[(j0 + 2 * n - j - 1) % n]);
+        // Walked shares after advancing each rim; a step may not put them more than
+        // BAND_BALANCE apart (the balancing step always stays within 1/3 as rims have 3 or
+        // more vertices), so no rung is made twice even when the rims are misaligned.
+        let imbalance =
+            |di: usize, dj: usize| ((i + di) as f64 / m as f64 - (j + dj) as f64 / n as f64).abs();
         let advance_p = if i == m {
             false
         } else if j == n {
+            true
+        } else if imbalance(1, 0) > BAND_BALANCE {
+            false
+        } else if imbalance(0, 1) > BAND_BALANCE {
             true
         } else {
             distance(at(pi1), at(qj)) <= distance(at(pi), at(qj1))
@@ -367,8 +392,8 @@ pub(crate) fn glue(
     );
     let separation = 0.5 * detour;
     let at = |v: u32| positions[v as usize];
-    let near_any = |v: Option<u32>, ends: &[u32]| {
-        v.is_some_and(|v| ends.iter().any(|&e| distance(at(v), at(e)) < separation))
+    let near_any = |v: Option<u32>, ends: &[u32], within: f64| {
+        v.is_some_and(|v| ends.iter().any(|&e| distance(at(v), at(e)) < within))
     };
     let mut forbidden = vec![false; positions.len()];
     let mut chosen_ends: Vec<u32> = Vec::new();
@@ -379,19 +404,23 @@ pub(crate) fn glue(
             break;
         }
         let [a, b] = candidate.ends;
-        let mirror_a = mirrored(mirror, a);
-        let mirror_b = mirrored(mirror, b);
-        if near_any(Some(a), &chosen_ends)
-            || near_any(Some(b), &chosen_ends)
-            || near_any(mirror_a, &[b])
-            || near_any(mirror_b, &[a])
-            || near_any(mirror_a, &chosen_ends)
-            || near_any(mirror_b, &chosen_ends)
+        if near_any(Some(a), &chosen_ends, separation)
+            || near_any(Some(b), &chosen_ends, separation)
         {
             continue;
         }
-        let allowed =
-            |v: u32| connectivity.interior_manifold[v as usize] && !forbidden[v as usize];
+        if params.asymmetric {
+            let (mirror_a, mirror_b) = (mirrored(mirror, a), mirrored(mirror, b));
+            let self_mirror =
+                near_any(mirror_a, &[b], max_gap) && near_any(mirror_b, &[a], max_gap);
+            if self_mirror
+                || near_any(mirror_a, &chosen_ends, separation)
+                || near_any(mirror_b, &chosen_ends, separation)
+            {
+                continue;
+            }
+        }
+        let allowed = |v: u32| connectivity.interior_manifold[v as usize] && !forbidden[v as usize];
         let Some(first) = grow_patch(positions, triangles, &connectivity, (a, radius), &allowed)
         else {
             continue;
@@ -503,7 +532,10 @@ mod tests {
         let mut directed = HashSet::new();
         for t in &triangles {
             for c in 0..3 {
-                assert!(directed.insert((t[c], t[(c + 1) % 3])), "{t:?} repeats an edge");
+                assert!(
+                    directed.insert((t[c], t[(c + 1) % 3])),
+                    "{t:?} repeats an edge"
+                );
             }
         }
         for c in 0..4 {
@@ -513,11 +545,51 @@ mod tests {
         // Every rung is used both ways: the band is a closed annulus.
         for &(a, b) in &directed {
             let rim_edge = (a < 4) == (b < 4);
-            assert!(rim_edge || directed.contains(&(b, a)), "rung {a}-{b} used once");
+            assert!(
+                rim_edge || directed.contains(&(b, a)),
+                "rung {a}-{b} used once"
+            );
         }
         // Rungs are vertical: each joins a vertex to the one above it or a diagonal neighbour.
         for &(a, b) in directed.iter().filter(|(a, b)| (*a < 4) != (*b < 4)) {
             assert!(distance(positions[a as usize], positions[b as usize]) <= 2f64.sqrt() + 1e-12);
+        }
+    }
+
+    #[test]
+    fn band_between_misaligned_rims_makes_no_rung_twice() {
+        // Regression: on TOSCA centaur1 the greedy zipper walked one rim all the way round
+        // while the other stood still, making a rung twice (a non-manifold edge). Here one
+        // vertex of the upper rim is much closer to the whole lower rim than the others, so
+        // the shortest rung always advances the lower rim.
+        let positions: Vec<[f64; 3]> = (0..12)
+            .map(|k| {
+                let angle = std::f64::consts::TAU * (k % 6) as f64 / 6.0;
+                match k {
+                    0..6 => [angle.cos(), angle.sin(), 0.0],
+                    6 => [0.0, 0.0, 0.1],
+                    _ => [10.0 + angle.cos(), angle.sin(), 0.0],
+                }
+            })
+            .collect();
+        let lower: Vec<u32> = (0..6).collect();
+        let upper: Vec<u32> = (6..12).collect();
+        let triangles = band(&lower, &upper, &positions);
+        let mut directed = HashSet::new();
+        for t in &triangles {
+            for c in 0..3 {
+                assert!(
+                    directed.insert((t[c], t[(c + 1) % 3])),
+                    "{t:?} repeats an edge"
+                );
+            }
+        }
+        for &(a, b) in &directed {
+            let rim_edge = (a < 6) == (b < 6);
+            assert!(
+                rim_edge || directed.contains(&(b, a)),
+                "rung {a}-{b} used once"
+            );
         }
     }
 

@@ -116,7 +116,9 @@ impl VertexOrigin {
     pub fn renumbered(self, f: impl Fn(u32) -> u32) -> Self {
         match self {
             VertexOrigin::Kept(v) => VertexOrigin::Kept(f(v)),
-            VertexOrigin::New { nearest } => VertexOrigin::New { nearest: f(nearest) },
+            VertexOrigin::New { nearest } => VertexOrigin::New {
+                nearest: f(nearest),
+            },
         }
     }
 }
@@ -169,6 +171,11 @@ pub fn perturb(
     mirror: Option<&[Option<u32>]>,
 ) -> Result<Perturbation, PerturbError> {
     validate(params)?;
+    if params.contacts.count > 0 && params.contacts.asymmetric && mirror.is_none() {
+        return Err(PerturbError::InvalidParameter(
+            "asymmetric contacts need the mesh's symmetry ground truth".into(),
+        ));
+    }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.seed);
     let normal = params
         .retriangulation
@@ -184,8 +191,9 @@ pub fn perturb(
             .collect();
         (glued.positions, glued.triangles, origin, glued.contacts)
     } else {
-        let origin: Vec<VertexOrigin> =
-            (0..positions.len() as u32).map(VertexOrigin::Kept).collect();
+        let origin: Vec<VertexOrigin> = (0..positions.len() as u32)
+            .map(VertexOrigin::Kept)
+            .collect();
         (positions.to_vec(), triangles.to_vec(), origin, Vec::new())
     };
     let mut report = None;

@@ -30,6 +30,26 @@ pub enum SideAxis {
     Mirror,
 }
 
+impl std::str::FromStr for SideAxis {
+    type Err = String;
+
+    /// Parses `x`, `y`, `z`, `pca1` (largest variance) to `pca3`, or `mirror`.
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text.to_ascii_lowercase().as_str() {
+            "x" => Ok(SideAxis::Coordinate(0)),
+            "y" => Ok(SideAxis::Coordinate(1)),
+            "z" => Ok(SideAxis::Coordinate(2)),
+            "pca1" => Ok(SideAxis::Principal(0)),
+            "pca2" => Ok(SideAxis::Principal(1)),
+            "pca3" => Ok(SideAxis::Principal(2)),
+            "mirror" => Ok(SideAxis::Mirror),
+            other => Err(format!(
+                "unknown side axis {other:?} (x, y, z, pca1, pca2, pca3, mirror)"
+            )),
+        }
+    }
+}
+
 /// Parameters of the one-sided re-triangulation.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RetriangulationParams {
@@ -191,7 +211,10 @@ pub(crate) fn retriangulate(
     }
     let side_after = new_triangles
         .iter()
-        .filter(|t| t.iter().all(|&v| (v as usize) >= positions.len() || on_side[v as usize]))
+        .filter(|t| {
+            t.iter()
+                .all(|&v| (v as usize) >= positions.len() || on_side[v as usize])
+        })
         .count();
     let report = Retriangulation {
         normal,
@@ -215,7 +238,10 @@ fn refine_face(t: [u32; 3], split: [Option<u32>; 3], rng: &mut impl Rng) -> Vec<
     // Rotate so the split edges come first: (a, b) split for one; (a, b), (b, c) for two.
     let rotation = match count {
         1 => split.iter().position(Option::is_some).unwrap_or(0),
-        2 => split.iter().position(Option::is_none).map_or(0, |c| (c + 1) % 3),
+        2 => split
+            .iter()
+            .position(Option::is_none)
+            .map_or(0, |c| (c + 1) % 3),
         _ => rng.random_range(0..3),
     };
     let [a, b, c] = [0, 1, 2].map(|k| t[(rotation + k) % 3]);
@@ -271,7 +297,10 @@ mod tests {
                 let areas: Vec<f64> = faces.iter().map(|f| area(&positions, f)).collect();
                 assert!(areas.iter().all(|&x| x > 0.02), "mask {mask}: {areas:?}");
                 let total: f64 = areas.iter().sum();
-                assert!((total - whole).abs() < 1e-15, "mask {mask}: {total} vs {whole}");
+                assert!(
+                    (total - whole).abs() < 1e-15,
+                    "mask {mask}: {total} vs {whole}"
+                );
             }
         }
     }

@@ -5,11 +5,12 @@
 use std::path::Path;
 
 use diffsym_distance::{HeatGeodesic, HeatParams};
+use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_loader::procedural::Surface;
 use diffsym_loader::{Mesh, load_mesh};
 use diffsym_perturb::{
-    ContactParams, PerturbParams, Perturbation, RetriangulationParams, SideAxis, VertexOrigin,
-    perturb, write_off,
+    ContactParams, FileRequest, PerturbParams, Perturbation, RetriangulationParams, SideAxis,
+    VertexOrigin, perturb, perturb_file, read_vertex_map, write_off,
 };
 use faer::Par;
 
@@ -52,7 +53,12 @@ fn horseshoe() -> Surface {
     for j in 0..around {
         triangles.push([0, ring(0, j + 1), ring(0, j)]);
         for i in 0..profile.len() - 1 {
-            let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j));
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j + 1),
+                ring(i + 1, j),
+            );
             triangles.extend_from_slice(&[[a, b, c], [a, c, d]]);
         }
         let last = profile.len() - 1;
@@ -107,13 +113,20 @@ fn check_glued(source: &Surface, perturbation: &Perturbation, (euler, genus): (i
     assert_eq!(r.kept.non_manifold_edges, 0);
     assert_eq!(r.kept.non_manifold_vertices, 0);
     assert!(r.kept.consistently_oriented);
-    assert_eq!(loaded.positions.len(), perturbation.positions.len(), "nothing dropped");
+    assert_eq!(
+        loaded.positions.len(),
+        perturbation.positions.len(),
+        "nothing dropped"
+    );
     assert_eq!(loaded.triangles.len(), perturbation.triangles.len());
     assert_eq!(perturbation.origin.len(), perturbation.positions.len());
     for (v, o) in perturbation.origin.iter().enumerate() {
         let s = o.kept().expect("gluing makes no vertices") as usize;
         assert_eq!(perturbation.positions[v], source.0[s], "vertex {v}");
-        assert_eq!(loaded.positions[v], source.0[s], "vertex {v} after OFF round trip");
+        assert_eq!(
+            loaded.positions[v], source.0[s],
+            "vertex {v} after OFF round trip"
+        );
     }
     diffsym_laplacian::assemble(&loaded.positions, &loaded.triangles).unwrap();
     let contact = &perturbation.contacts[0];
@@ -176,7 +189,11 @@ fn retriangulation_keeps_the_surface_and_changes_only_the_chosen_side() {
     let perturbation = perturb(&shape.0, &shape.1, &params, None).unwrap();
     let report = perturbation.retriangulation.clone().unwrap();
     let n = shape.0.len();
-    assert_eq!(&perturbation.positions[..n], &shape.0[..], "old vertices unchanged");
+    assert_eq!(
+        &perturbation.positions[..n],
+        &shape.0[..],
+        "old vertices unchanged"
+    );
     let new_vertices = perturbation.positions.len() - n;
     assert_eq!(new_vertices, report.edges_split);
     assert!(new_vertices > 100, "{new_vertices} splits");
@@ -196,19 +213,30 @@ fn retriangulation_keeps_the_surface_and_changes_only_the_chosen_side() {
             .filter(|&&(a, b)| a == nearest || b == nearest)
             .map(|&(a, b)| distance_to_segment(p, shape.0[a as usize], shape.0[b as usize]))
             .fold(f64::INFINITY, f64::min);
-        assert!(off_surface < 1e-9, "vertex {v} is {off_surface:e} off the old edges");
+        assert!(
+            off_surface < 1e-9,
+            "vertex {v} is {off_surface:e} off the old edges"
+        );
     }
-    let area = |s: &[[f64; 3]], t: &[[u32; 3]]| -> f64 { t.iter().map(|t| triangle_area(s, t)).sum() };
+    let area =
+        |s: &[[f64; 3]], t: &[[u32; 3]]| -> f64 { t.iter().map(|t| triangle_area(s, t)).sum() };
     let (before, after) = (
         area(&shape.0, &shape.1),
         area(&perturbation.positions, &perturbation.triangles),
     );
-    assert!(((after - before) / before).abs() < 1e-9, "area {before} → {after}");
+    assert!(
+        ((after - before) / before).abs() < 1e-9,
+        "area {before} → {after}"
+    );
     // Faces not wholly on the side are exactly the old ones; the side gained two per split.
     let offset = report.offset;
     let on_side = |v: u32| (v as usize) >= n || shape.0[v as usize][0] > offset;
-    let mut other_before: Vec<[u32; 3]> =
-        shape.1.iter().filter(|t| !t.iter().all(|&v| on_side(v))).copied().collect();
+    let mut other_before: Vec<[u32; 3]> = shape
+        .1
+        .iter()
+        .filter(|t| !t.iter().all(|&v| on_side(v)))
+        .copied()
+        .collect();
     let mut other_after: Vec<[u32; 3]> = perturbation
         .triangles
         .iter()
@@ -218,7 +246,10 @@ fn retriangulation_keeps_the_surface_and_changes_only_the_chosen_side() {
     other_before.sort_unstable();
     other_after.sort_unstable();
     assert_eq!(other_before, other_after);
-    assert_eq!(report.side_faces[1], report.side_faces[0] + 2 * new_vertices);
+    assert_eq!(
+        report.side_faces[1],
+        report.side_faces[0] + 2 * new_vertices
+    );
     let dir = tempfile::tempdir().unwrap();
     let loaded = written_and_loaded(&perturbation, dir.path());
     assert_eq!(loaded.report.kept.euler_characteristic, 2);
@@ -271,4 +302,93 @@ fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
     let t = (dot(ap, ab) / dot(ab, ab)).clamp(0.0, 1.0);
     let q = [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]];
     dot(sub(p, q), sub(p, q)).sqrt()
+}
+
+#[test]
+fn an_asymmetric_contact_on_tosca_centaur_carries_the_symmetry_over() {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        println!("skipped: no shared data folder (set DIFFSYM_DATA)");
+        return;
+    };
+    let (input, truth) = (
+        data.join("tosca/centaur1.off"),
+        data.join("tosca/centaur.sym"),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let output = dir.path().join("centaur1_glued.off");
+    let params = PerturbParams {
+        contacts: ContactParams {
+            asymmetric: true,
+            min_detour: 0.5,
+            ..Default::default()
+        },
+        seed: 3,
+        ..Default::default()
+    };
+    let outputs = perturb_file(&FileRequest {
+        input: &input,
+        output: &output,
+        truth: Some(&truth),
+        params: &params,
+    })
+    .unwrap();
+    assert_eq!(outputs.euler_characteristic, [2, 0]);
+    let raw = diffsym_loader::read_mesh(&input).unwrap();
+    let source: Surface = (raw.positions.clone(), raw.triangles.clone());
+    let perturbation = &outputs.perturbation;
+    // The written map is the perturbation's, in input indices.
+    assert_eq!(
+        read_vertex_map(&outputs.vertex_map).unwrap(),
+        perturbation.origin
+    );
+    let ratio = check_glued(&source, perturbation, (2, 0));
+    assert!(ratio < 0.3, "geodesic ratio {ratio}");
+    // The contact is not its own mirror image: not both ends' partners lie near the other end.
+    let input_truth = SymmetryGroundTruth::read(&truth).unwrap();
+    let contact = &perturbation.contacts[0];
+    let at = |v: u32| raw.positions[v as usize];
+    let scale = outputs_area(&source).sqrt();
+    let mirror_gap = |from: u32, to: u32| {
+        let image = at(input_truth.partner[from as usize].unwrap());
+        dot(sub(image, at(to)), sub(image, at(to))).sqrt() / scale
+    };
+    let [a, b] = contact.ends;
+    let (gap_a, gap_b) = (mirror_gap(a, b), mirror_gap(b, a));
+    println!(
+        "gap {:.3}·√area; mirror images of the ends {gap_a:.3} and {gap_b:.3}·√area from the other end",
+        contact.gap
+    );
+    assert!(
+        gap_a.max(gap_b) > params.contacts.max_gap,
+        "{gap_a} {gap_b}"
+    );
+    // The carried truth reads back and agrees with the input's on every vertex it covers.
+    let loaded = load_mesh(&output).unwrap();
+    let carried = SymmetryGroundTruth::read(outputs.truth.as_ref().unwrap())
+        .unwrap()
+        .on_cleaned(&loaded);
+    let mut covered = 0;
+    for (v, partner) in carried.iter().enumerate() {
+        if let Some(w) = partner {
+            let (s, t) = (
+                perturbation.origin[v].kept(),
+                perturbation.origin[*w as usize].kept(),
+            );
+            assert_eq!(input_truth.partner[s.unwrap() as usize], t, "vertex {v}");
+            covered += 1;
+        }
+    }
+    let before = input_truth.partner.iter().flatten().count();
+    println!(
+        "{covered} of {} vertices keep a partner ({before} before)",
+        carried.len()
+    );
+    assert!(
+        covered as f64 >= 0.99 * before as f64 - 400.0,
+        "{covered} of {before}"
+    );
+}
+
+fn outputs_area(surface: &Surface) -> f64 {
+    surface.1.iter().map(|t| triangle_area(&surface.0, t)).sum()
 }
