@@ -127,6 +127,10 @@ enum Command {
     /// Score symmetry maps against ground truth: d_C (eq. 23), the Princeton error curve
     /// (eval.csv, curves.csv), the correspondence rate; per mesh and aggregated.
     Eval(diffsym::evaluate::EvalArgs),
+    /// Add topological noise (glued contacts, one-sided re-triangulation) to a mesh and write
+    /// it as OFF with a vertex map, so ground truth carries over: OUT, OUT_map.txt,
+    /// OUT_sym.txt (with --truth), OUT_perturb.json.
+    Perturb(PerturbOptions),
     /// Run every stage on the built-in demo figure (a shape with a known reflection).
     Demo {
         /// Where to write the demo mesh and its summary.
@@ -268,6 +272,7 @@ fn main() -> ExitCode {
             metrics.as_deref(),
         ),
         Command::Demo { out, eigen } => demo(&out, &eigen, par),
+        Command::Perturb(options) => perturb_command(&options),
         Command::Eval(args) => eval_command(&args, par),
         Command::Watch {
             dir,
@@ -733,4 +738,107 @@ fn write_off(
         writeln!(w, "3 {} {} {}", t[0], t[1], t[2])?;
     }
     w.flush()
+}
+
+#[derive(clap::Args)]
+struct PerturbOptions {
+    /// The mesh to perturb (.ply, .obj, .off; cleaned like every input).
+    input: PathBuf,
+    /// The perturbed mesh, `.off`; the map, truth and report are written beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// Contacts to glue: each removes a patch at both ends and joins them by a handle.
+    #[arg(long, default_value_t = diffsym_perturb::ContactParams::default().count)]
+    contacts: usize,
+    /// Radius of the patch removed at each end of a contact, in units of √area.
+    #[arg(long, default_value_t = diffsym_perturb::ContactParams::default().size)]
+    contact_size: f64,
+    /// Largest distance in space between a contact's ends, in units of √area.
+    #[arg(long, default_value_t = diffsym_perturb::ContactParams::default().max_gap)]
+    max_gap: f64,
+    /// Smallest edge-graph distance between a contact's ends, in units of √area.
+    #[arg(long, default_value_t = diffsym_perturb::ContactParams::default().min_detour)]
+    min_detour: f64,
+    /// Skip contacts that are their own mirror image or another's (needs --truth).
+    #[arg(long, requires = "truth")]
+    asymmetric: bool,
+    /// Also re-triangulate one side of the shape (edge splits and in-plane flips).
+    #[arg(long)]
+    retriangulate: bool,
+    /// The side's axis: x, y, z, pca1 (largest variance) to pca3, or mirror (the direction
+    /// the --truth symmetry moves points along). Default: mirror with --truth, else pca1.
+    #[arg(long, requires = "retriangulate")]
+    side: Option<diffsym_perturb::SideAxis>,
+    /// Probability that an edge on the side is split.
+    #[arg(long, default_value_t = diffsym_perturb::RetriangulationParams::default().split_probability)]
+    split_probability: f64,
+    /// Seed of every random choice: the same seed gives the same bytes.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Symmetry ground truth of the input (TOSCA .sym, SHREC'16 _sym.txt) to carry over.
+    #[arg(long, value_name = "FILE")]
+    truth: Option<PathBuf>,
+}
+
+/// `diffsym perturb`: writes the perturbed mesh and its companions, prints what was done.
+fn perturb_command(options: &PerturbOptions) -> Result<ExitCode> {
+    let default_side = if options.truth.is_some() {
+        diffsym_perturb::SideAxis::Mirror
+    } else {
+        diffsym_perturb::SideAxis::Principal(0)
+    };
+    let params = diffsym_perturb::PerturbParams {
+        contacts: diffsym_perturb::ContactParams {
+            count: options.contacts,
+            size: options.contact_size,
+            max_gap: options.max_gap,
+            min_detour: options.min_detour,
+            asymmetric: options.asymmetric,
+            ..Default::default()
+        },
+        retriangulation: options
+            .retriangulate
+            .then(|| diffsym_perturb::RetriangulationParams {
+                side: options.side.unwrap_or(default_side),
+                split_probability: options.split_probability,
+            }),
+        seed: options.seed,
+    };
+    let outputs = diffsym_perturb::perturb_file(&diffsym_perturb::FileRequest {
+        input: &options.input,
+        output: &options.out,
+        truth: options.truth.as_deref(),
+        params: &params,
+    })?;
+    let p = &outputs.perturbation;
+    println!(
+        "{}: {} vertices, {} triangles, euler {} -> {}, {} contacts",
+        outputs.mesh.display(),
+        p.positions.len(),
+        p.triangles.len(),
+        outputs.euler_characteristic[0],
+        outputs.euler_characteristic[1],
+        p.contacts.len()
+    );
+    for contact in &p.contacts {
+        println!(
+            "  contact {} - {} (input vertices): gap {:.3}·√area, {} + {} faces removed",
+            contact.ends[0],
+            contact.ends[1],
+            contact.gap,
+            contact.removed_faces[0],
+            contact.removed_faces[1]
+        );
+    }
+    if let Some(r) = &p.retriangulation {
+        println!(
+            "  re-triangulated: {} edges split, {} -> {} faces on the side",
+            r.edges_split, r.side_faces[0], r.side_faces[1]
+        );
+    }
+    let mut written = vec![outputs.vertex_map.display().to_string()];
+    written.extend(outputs.truth.iter().map(|t| t.display().to_string()));
+    written.push(outputs.report.display().to_string());
+    println!("  wrote {}", written.join(", "));
+    Ok(ExitCode::SUCCESS)
 }
