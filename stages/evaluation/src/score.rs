@@ -25,8 +25,11 @@ use crate::EvaluationError;
 use crate::curve::{ErrorCurve, correspondence_rate, fraction_within, princeton_curve};
 use crate::maps::PredictedMap;
 
-/// Default number of vertices scored per mesh. Measured on TOSCA cat0 (27,894 vertices):
-/// d_C moves by under 2 % between 500 and 2,000 samples, at about 11 ms per sample.
+/// Default number of vertices scored per mesh. d_C is a sample mean, so its error falls as
+/// 1/√n. Measured: TOSCA cat0 (27,894 vertices, about 11 ms a vertex here), identity against
+/// the reflection 0.1934 / 0.1938 / 0.1942 at 500 / 1,000 / 2,000; SHREC'16 kid01 with a
+/// random third of the vertices mapped to themselves 0.116 / 0.110 / 0.109, all 8,339:
+/// 0.104 (the diameter estimate moved by 0.3 %).
 pub const DEFAULT_SAMPLES: usize = 1000;
 
 /// How a mesh is scored.
