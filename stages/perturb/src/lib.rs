@@ -126,7 +126,7 @@ impl VertexOrigin {
 /// What [`perturb`] does: glue contacts (none when `contacts.count` is 0), then optionally
 /// re-triangulate one side, drawing every random choice from one ChaCha8 stream seeded by
 /// `seed` (same seed and mesh, same bytes out).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PerturbParams {
     /// The contacts to glue.
     pub contacts: ContactParams,
@@ -134,16 +134,6 @@ pub struct PerturbParams {
     pub retriangulation: Option<RetriangulationParams>,
     /// Seed of the random stream.
     pub seed: u64,
-}
-
-impl Default for PerturbParams {
-    fn default() -> Self {
-        Self {
-            contacts: ContactParams::default(),
-            retriangulation: None,
-            seed: 0,
-        }
-    }
 }
 
 /// A perturbed mesh with the origin of every vertex and what was done.

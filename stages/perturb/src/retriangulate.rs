@@ -280,6 +280,31 @@ mod tests {
     }
 
     #[test]
+    fn principal_and_mirror_sides_find_the_long_axis_and_the_mirror_direction() {
+        // Points on a box 4 × 2 × 1, mirrored pairwise across x = 0.
+        let positions: Vec<[f64; 3]> = (0..8)
+            .map(|k| {
+                let sign = |bit: u32| if k >> bit & 1 == 1 { 1.0 } else { -1.0 };
+                [sign(0), 2.0 * sign(1), 0.5 * sign(2)]
+            })
+            .collect();
+        let mirror: Vec<Option<u32>> = (0..8u32).map(|k| Some(k ^ 1)).collect();
+        let close = |n: [f64; 3], e: [f64; 3]| (0..3).all(|k| (n[k] - e[k]).abs() < 1e-12);
+        let long = side_normal(&positions, SideAxis::Principal(0), None).unwrap();
+        assert!(close(long, [0.0, 1.0, 0.0]), "{long:?}");
+        let short = side_normal(&positions, SideAxis::Principal(2), None).unwrap();
+        assert!(close(short, [0.0, 0.0, 1.0]), "{short:?}");
+        let across = side_normal(&positions, SideAxis::Mirror, Some(&mirror)).unwrap();
+        assert!(close(across, [1.0, 0.0, 0.0]), "{across:?}");
+        assert!(matches!(
+            side_normal(&positions, SideAxis::Mirror, None),
+            Err(PerturbError::NoSide(_))
+        ));
+        assert_eq!("pca2".parse::<SideAxis>(), Ok(SideAxis::Principal(1)));
+        assert!("w".parse::<SideAxis>().is_err());
+    }
+
+    #[test]
     fn every_refinement_of_a_face_tiles_it_with_positive_faces() {
         let mut positions = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 1.0, 0.0]];
         let mids = [(0, 1, 0.4), (1, 2, 0.6), (2, 0, 0.5)];

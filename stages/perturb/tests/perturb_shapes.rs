@@ -257,6 +257,7 @@ fn retriangulation_keeps_the_surface_and_changes_only_the_chosen_side() {
     assert_eq!(loaded.triangles.len(), perturbation.triangles.len());
     assert_eq!(loaded.report.kept.non_manifold_edges, 0);
     assert!(loaded.report.kept.consistently_oriented);
+    diffsym_laplacian::assemble(&loaded.positions, &loaded.triangles).unwrap();
 }
 
 #[test]
