@@ -1,7 +1,7 @@
 //! GMDS on shared meshes: the best non-identity coarse symmetry refined, with its d_C
 //! (eq. 23, geodesic, over the dense samples) against the ground truth before and after.
 //!
-//! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N] [--partners P]
+//! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N]
 //! [--tolerance F] [--iterations I] [MESH...]`
 
 #[path = "../tests/support/mod.rs"]
@@ -23,7 +23,6 @@ fn main() {
         let mut value = || args.next().expect("a value after the flag");
         match a.as_str() {
             "--dense" => params.sampling.dense = value().parse().unwrap(),
-            "--partners" => gmds.partners = value().parse().unwrap(),
             "--tolerance" => gmds.tolerance = value().parse().unwrap(),
             "--iterations" => gmds.max_iterations = value().parse().unwrap(),
             _ => meshes.push(a),

@@ -3,12 +3,12 @@
 //!
 //! Unknowns: for each of the N dense samples x_i, its image y_i as a surface point (face and
 //! barycentric coordinates). The stress Σ_{i<j} w_ij (d(x_i,x_j) − d(y_i,y_j))² (eq. 22 in
-//! its L2 form, as the paper's experiments used) is minimised one point at a time: the
+//! its L2 form, as the paper's experiments used) is minimised by majorisation (SMACOF): the
 //! diffusion embedding Ψ_t is linear inside a triangle (DESIGN.md §3), so d(y_i, y_j) is
-//! exact for any surface point and each point takes a damped Gauss-Newton step in its
-//! face's two barycentric coordinates, kept only when its own stress falls. A step that
-//! leaves the face stops on the edge it crosses and continues from the neighbouring face in
-//! the next sweep; at a boundary edge it stops. Points never leave the surface.
+//! exact for any surface point; each sweep computes every point's Guttman target in the
+//! embedding space from all n² pairs (two matrix products) and moves the point over the
+//! surface to the nearest place to that target, walking across edges and stopping at
+//! boundaries. Points never leave the surface, and the stress never rises.
 //!
 //! The L∞ form of eq. 22 is reached by iterative reweighting: after each sweep the weights
 //! become (|r_ij| / r_max)^(p−2) with p doubling from 2 up to 32, so the largest residuals
@@ -19,6 +19,8 @@
 use std::time::Instant;
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
 
 /// Which form of eq. 22 is minimised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -50,10 +52,6 @@ pub struct GmdsParams {
     pub max_iterations: usize,
     /// Stop when a sweep lowers the stress by less than this fraction.
     pub tolerance: f64,
-    /// Pairs each point's step sums over, when the samples are more: its nearest samples
-    /// and the first samples (spread over the shape: farthest-point order), half each. The
-    /// first sweeps use at most 64 until they stall, then this many.
-    pub partners: usize,
 }
 
 impl Default for GmdsParams {
@@ -62,7 +60,6 @@ impl Default for GmdsParams {
             norm: StressNorm::L2,
             max_iterations: 30,
             tolerance: 1e-3,
-            partners: 512,
         }
     }
 }
@@ -81,8 +78,8 @@ pub enum GmdsError {
 pub struct Surface {
     triangles: Vec<[u32; 3]>,
     across: Vec<[Option<u32>; 3]>,
-    /// One triangle per vertex that has it as a corner.
-    incident: Vec<Option<(u32, u8)>>,
+    /// Per vertex, the triangles that have it as a corner, with the corner.
+    fans: Vec<Vec<(u32, u8)>>,
 }
 
 impl Surface {
@@ -90,7 +87,7 @@ impl Surface {
     pub fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
         let mut edges: std::collections::HashMap<(u32, u32), Vec<(u32, u8)>> =
             std::collections::HashMap::with_capacity(triangles.len() * 3 / 2);
-        let mut incident = vec![None; vertices];
+        let mut fans = vec![Vec::new(); vertices];
         for (f, t) in triangles.iter().enumerate() {
             for c in 0..3 {
                 let (a, b) = (t[(c + 1) % 3], t[(c + 2) % 3]);
@@ -98,7 +95,9 @@ impl Surface {
                     .entry((a.min(b), a.max(b)))
                     .or_default()
                     .push((f as u32, c as u8));
-                incident[t[c] as usize].get_or_insert((f as u32, c as u8));
+                if let Some(fan) = fans.get_mut(t[c] as usize) {
+                    fan.push((f as u32, c as u8));
+                }
             }
         }
         let mut across = vec![[None; 3]; triangles.len()];
@@ -111,7 +110,7 @@ impl Surface {
         Self {
             triangles: triangles.to_vec(),
             across,
-            incident,
+            fans,
         }
     }
 
@@ -120,12 +119,28 @@ impl Surface {
         &self.triangles
     }
 
+    /// Each vertex's neighbours along edges, sorted.
+    pub fn vertex_neighbours(&self, vertices: usize) -> Vec<Vec<u32>> {
+        let mut neighbours = vec![Vec::new(); vertices];
+        for t in &self.triangles {
+            for c in 0..3 {
+                let (a, b) = (t[c], t[(c + 1) % 3]);
+                neighbours[a as usize].push(b);
+                neighbours[b as usize].push(a);
+            }
+        }
+        for list in &mut neighbours {
+            list.sort_unstable();
+            list.dedup();
+        }
+        neighbours
+    }
+
     /// A vertex as a surface point (weight 1 at its corner of some triangle).
     pub fn vertex_point(&self, v: u32) -> Option<SurfacePoint> {
-        self.incident
+        self.fans
             .get(v as usize)
-            .copied()
-            .flatten()
+            .and_then(|fan| fan.first().copied())
             .map(|(face, c)| {
                 let mut barycentric = [0.0; 3];
                 barycentric[c as usize] = 1.0;
@@ -155,109 +170,66 @@ pub struct Refined {
 }
 
 /// Refines the images `initial` of the samples `sources` (vertices) under the diffusion
-/// metric of `embedding` (eq. 22).
+/// metric of `embedding` (eq. 22), with `par` as the thread budget of the matrix products.
+///
+/// Each sweep is one majorisation step (SMACOF's Guttman transform): with X the embedded
+/// images, the stress is bounded above by a separable quadratic whose minimiser is
+/// z_i = x_i + (1/c_i) Σ_j w_ij (1 − d_ij / δ_ij)(x_j − x_i) (δ = current distances,
+/// c_i = n for unit weights, 2 Σ_j w_ij otherwise); each image then moves on the surface
+/// towards the point whose Ψ is nearest z_i. Both halves never raise the bound, so the
+/// stress never rises. The sums over all n² pairs are two matrix products.
 pub fn refine(
     embedding: &DiffusionEmbedding,
     surface: &Surface,
     sources: &[u32],
     initial: &[SurfacePoint],
     params: &GmdsParams,
+    par: Par,
 ) -> Result<Refined, GmdsError> {
     let clock = Instant::now();
     let n = sources.len();
-    if initial.len() != n {
-        return Err(GmdsError::BadInput(format!(
-            "{} samples but {} initial images",
-            n,
-            initial.len()
-        )));
-    }
-    if let Some(&v) = sources.iter().find(|&&v| v as usize >= embedding.len()) {
-        return Err(GmdsError::BadInput(format!(
-            "sample vertex {v} outside the mesh"
-        )));
-    }
-    if let Some(p) = initial
-        .iter()
-        .find(|p| p.face as usize >= surface.triangles.len())
-    {
-        return Err(GmdsError::BadInput(format!(
-            "image face {} outside the mesh",
-            p.face
-        )));
-    }
+    check_inputs(embedding, surface, sources, initial)?;
     let dim = embedding.dimension();
-    let target: Vec<f64> = {
-        let mut t = vec![0.0; n * n];
-        for i in 0..n {
-            for j in i + 1..n {
-                let d = embedding.distance(sources[i], sources[j]);
-                t[i * n + j] = d;
-                t[j * n + i] = d;
-            }
-        }
-        t
+    let target = {
+        let placed = Mat::from_fn(n, dim, |i, c| embedding.vertex(sources[i])[c]);
+        pairwise_distances(placed.as_ref(), par)
     };
-    // Coarse to fine in the pairs: the first sweeps, which move points far, sum over few
-    // partners; the last over all of `params.partners`.
-    let few = partner_lists(&target, n, params.partners.min(FEW_PARTNERS));
-    let partners = partner_lists(&target, n, params.partners);
     let mut images: Vec<SurfacePoint> = initial.iter().map(|p| normalised(*p)).collect();
     let mut coords: Vec<f64> = images
         .iter()
         .flat_map(|p| embedding.point(p, &surface.triangles))
         .collect();
-    let (stress_before, max_before) = measure(&target, &coords, n, dim);
-    let mut previous = stress_before;
-    let mut iterations = 0;
-    let problem = Problem {
+    let mut state = Majorisation {
         embedding,
         surface,
         target: &target,
+        weights: None,
         dim,
+        par,
     };
-    let sweep = |lists: &[Vec<u32>],
-                 weights: Option<&[f64]>,
-                 images: &mut [SurfacePoint],
-                 coords: &mut [f64]| {
-        for (i, partners) in lists.iter().enumerate() {
-            step(&problem, i, partners, weights, images, coords);
-        }
+    let mut schedule = Schedule {
+        damping: INITIAL_DAMPING,
+        iterations: 0,
     };
-    for lists in [&few, &partners] {
-        while iterations < params.max_iterations {
-            iterations += 1;
-            sweep(lists, None, &mut images, &mut coords);
-            let (stress, _) = measure(&target, &coords, n, dim);
-            let converged = previous - stress <= params.tolerance * previous.max(f64::MIN_POSITIVE);
-            previous = stress;
-            if converged {
-                break;
-            }
-        }
-    }
+    let before = schedule.descend(
+        &state,
+        params.max_iterations,
+        Some(params.tolerance),
+        &mut images,
+        &mut coords,
+    );
+    let (stress_before, max_before) = (before.stress, before.max);
     if params.norm == StressNorm::Linf {
         // From the L2 solution, reweight towards the largest residuals; keep the map with
         // the smallest one seen.
-        let mut best = (
-            measure(&target, &coords, n, dim).1,
-            images.clone(),
-            coords.clone(),
-        );
         for exponent in [4.0, 8.0, 16.0, 32.0] {
-            let weights = reweight(&target, &coords, n, dim, exponent);
-            for _ in 0..3 {
-                iterations += 1;
-                sweep(&partners, Some(&weights), &mut images, &mut coords);
-                let max = measure(&target, &coords, n, dim).1;
-                if max < best.0 {
-                    best = (max, images.clone(), coords.clone());
-                }
-            }
+            state.weights = Some(reweight(&target, &coords, dim, exponent, par));
+            schedule.descend(&state, 3, None, &mut images, &mut coords);
         }
-        (_, images, coords) = best;
     }
-    let (stress_after, max_after) = measure(&target, &coords, n, dim);
+    let iterations = schedule.iterations;
+    let last = measure(&target, &coords, dim, par);
+    let (stress_after, max_after) = (last.stress, last.max);
     let seconds = clock.elapsed().as_secs_f64();
     tracing::debug!(
         samples = n,
@@ -280,30 +252,580 @@ pub fn refine(
     })
 }
 
-/// Partners per point in the first, coarse, sweeps.
-const FEW_PARTNERS: usize = 64;
+fn check_inputs(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    sources: &[u32],
+    initial: &[SurfacePoint],
+) -> Result<(), GmdsError> {
+    if initial.len() != sources.len() {
+        return Err(GmdsError::BadInput(format!(
+            "{} samples but {} initial images",
+            sources.len(),
+            initial.len()
+        )));
+    }
+    if let Some(&v) = sources.iter().find(|&&v| v as usize >= embedding.len()) {
+        return Err(GmdsError::BadInput(format!(
+            "sample vertex {v} outside the mesh"
+        )));
+    }
+    if let Some(p) = initial
+        .iter()
+        .find(|p| p.face as usize >= surface.triangles.len())
+    {
+        return Err(GmdsError::BadInput(format!(
+            "image face {} outside the mesh",
+            p.face
+        )));
+    }
+    Ok(())
+}
 
-/// Per point, the partners its step sums over: every other point when there are at most
-/// `most`, otherwise its `most / 2` nearest and the first `most / 2` points.
-fn partner_lists(target: &[f64], n: usize, most: usize) -> Vec<Vec<u32>> {
-    (0..n)
-        .map(|i| {
-            if n <= most + 1 {
-                return (0..n as u32).filter(|&j| j as usize != i).collect();
+/// Euclidean distances between the rows of `x`, through the Gram matrix X Xᵀ.
+fn pairwise_distances(x: MatRef<'_, f64>, par: Par) -> Mat<f64> {
+    let n = x.nrows();
+    let mut gram = Mat::<f64>::zeros(n, n);
+    matmul(gram.as_mut(), Accum::Replace, x, x.transpose(), 1.0, par);
+    let norms: Vec<f64> = (0..n).map(|i| gram[(i, i)]).collect();
+    Mat::from_fn(n, n, |i, j| {
+        if i == j {
+            0.0
+        } else {
+            (norms[i] + norms[j] - 2.0 * gram[(i, j)]).max(0.0).sqrt()
+        }
+    })
+}
+
+/// The coordinates (n × dim, row-major) as a matrix.
+fn as_matrix(coords: &[f64], dim: usize) -> Mat<f64> {
+    Mat::from_fn(coords.len() / dim, dim, |i, c| coords[i * dim + c])
+}
+
+/// How well a configuration fits: the L2 stress per pair relative to the mean squared target
+/// distance, and the largest residual relative to the largest target distance.
+#[derive(Debug, Clone, Copy)]
+struct Fit {
+    stress: f64,
+    max: f64,
+}
+
+fn fit_of(target: &Mat<f64>, current: &Mat<f64>) -> Fit {
+    let n = target.nrows();
+    let (mut squares, mut reference, mut max, mut largest) = (0.0, 0.0, 0.0f64, 0.0f64);
+    for j in 0..n {
+        for i in 0..j {
+            let t = target[(i, j)];
+            let r = t - current[(i, j)];
+            squares += r * r;
+            reference += t * t;
+            max = max.max(r.abs());
+            largest = largest.max(t);
+        }
+    }
+    Fit {
+        stress: squares / reference.max(f64::MIN_POSITIVE),
+        max: max / largest.max(f64::MIN_POSITIVE),
+    }
+}
+
+fn measure(target: &Mat<f64>, coords: &[f64], dim: usize, par: Par) -> Fit {
+    fit_of(
+        target,
+        &pairwise_distances(as_matrix(coords, dim).as_ref(), par),
+    )
+}
+
+/// IRLS weights for an L^p stress: (|r| / r_max)^(p − 2), floored so no pair drops out.
+fn reweight(target: &Mat<f64>, coords: &[f64], dim: usize, p: f64, par: Par) -> Mat<f64> {
+    let current = pairwise_distances(as_matrix(coords, dim).as_ref(), par);
+    let n = target.nrows();
+    let residual = Mat::from_fn(n, n, |i, j| (target[(i, j)] - current[(i, j)]).abs());
+    let max = (0..n)
+        .flat_map(|j| (0..n).map(move |i| (i, j)))
+        .map(|(i, j)| residual[(i, j)])
+        .fold(f64::MIN_POSITIVE, f64::max);
+    Mat::from_fn(n, n, |i, j| {
+        (residual[(i, j)] / max).powf(p - 2.0).max(1e-6)
+    })
+}
+
+/// The fixed parts of one refinement and the current weights (None: all 1).
+struct Majorisation<'a> {
+    embedding: &'a DiffusionEmbedding,
+    surface: &'a Surface,
+    target: &'a Mat<f64>,
+    weights: Option<Mat<f64>>,
+    dim: usize,
+    par: Par,
+}
+
+/// A sweep's outcome: the fit of the configuration it started from and the one it moved to.
+struct Moves {
+    fit: Fit,
+    images: Vec<SurfacePoint>,
+    coords: Vec<f64>,
+}
+
+impl Majorisation<'_> {
+    /// One simultaneous damped Gauss-Newton step of every point in its face's barycentric
+    /// coordinates, each against all the others held fixed, scaled by `damping`.
+    ///
+    /// For point i with face edges e1, e2 in the embedding, the residual of pair j is
+    /// r_ij = δ_ij − d_ij and its derivative p_ij = ((x_i − x_j) · e) / δ_ij; the step
+    /// solves (Σ w p pᵀ + μ I) β = −Σ w r p. The projections x_j · e_i of every point on
+    /// every face edge are two matrix products, so a sweep costs three n × n × dim products.
+    fn sweep(&self, images: &[SurfacePoint], coords: &[f64], damping: f64) -> Moves {
+        let (n, dim) = (images.len(), self.dim);
+        let x = as_matrix(coords, dim);
+        let current = pairwise_distances(x.as_ref(), self.par);
+        let fit = fit_of(self.target, &current);
+        let triangles = &self.surface.triangles;
+        let edge = |which: usize| {
+            Mat::from_fn(n, dim, |i, c| {
+                let t = triangles[images[i].face as usize];
+                self.embedding.vertex(t[which])[c] - self.embedding.vertex(t[0])[c]
+            })
+        };
+        let (e1, e2) = (edge(1), edge(2));
+        let mut along1 = Mat::<f64>::zeros(n, n);
+        let mut along2 = Mat::<f64>::zeros(n, n);
+        matmul(
+            along1.as_mut(),
+            Accum::Replace,
+            x.as_ref(),
+            e1.transpose(),
+            1.0,
+            self.par,
+        );
+        matmul(
+            along2.as_mut(),
+            Accum::Replace,
+            x.as_ref(),
+            e2.transpose(),
+            1.0,
+            self.par,
+        );
+        let mut moved_images = images.to_vec();
+        let mut moved_coords = coords.to_vec();
+        let mut displacement = vec![0.0; dim];
+        for i in 0..n {
+            let (mut a11, mut a12, mut a22, mut g1, mut g2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            let (own1, own2) = (along1[(i, i)], along2[(i, i)]);
+            let (column1, column2) = (along1.col(i), along2.col(i));
+            for j in 0..n {
+                let delta = current[(j, i)];
+                if j == i || delta <= 1e-300 {
+                    continue;
+                }
+                let w = self.weights.as_ref().map_or(1.0, |w| w[(j, i)]);
+                let p1 = (own1 - column1[j]) / delta;
+                let p2 = (own2 - column2[j]) / delta;
+                let r = delta - self.target[(j, i)];
+                a11 += w * p1 * p1;
+                a12 += w * p1 * p2;
+                a22 += w * p2 * p2;
+                g1 += w * r * p1;
+                g2 += w * r * p2;
             }
-            let row = &target[i * n..(i + 1) * n];
-            let mut near: Vec<u32> = (0..n as u32).filter(|&j| j as usize != i).collect();
-            near.select_nth_unstable_by(most / 2, |&a, &b| {
-                row[a as usize].total_cmp(&row[b as usize])
-            });
-            near.truncate(most / 2);
-            let mut list: Vec<u32> = (0..(most - most / 2) as u32)
-                .filter(|&j| j as usize != i)
+            // Levenberg damping keeps the 2 × 2 system well posed on thin triangles.
+            let mu = 1e-3 * (a11 + a22) + 1e-300;
+            let (a11, a22) = (a11 + mu, a22 + mu);
+            let det = a11 * a22 - a12 * a12;
+            if !det.is_finite() || det <= 0.0 {
+                continue;
+            }
+            let d1 = -damping * (a22 * g1 - a12 * g2) / det;
+            let d2 = -damping * (a11 * g2 - a12 * g1) / det;
+            for (c, g) in displacement.iter_mut().enumerate() {
+                *g = d1 * e1[(i, c)] + d2 * e2[(i, c)];
+            }
+            let moved = step_on_surface(
+                self.embedding,
+                self.surface,
+                images[i],
+                [-(d1 + d2), d1, d2],
+                &displacement,
+            );
+            moved_coords[i * dim..(i + 1) * dim]
+                .copy_from_slice(&self.embedding.point(&moved, triangles));
+            moved_images[i] = moved;
+        }
+        Moves {
+            fit,
+            images: moved_images,
+            coords: moved_coords,
+        }
+    }
+}
+
+/// The step length of the simultaneous sweeps and the sweeps run so far.
+struct Schedule {
+    damping: f64,
+    iterations: usize,
+}
+
+impl Schedule {
+    /// Runs up to `sweeps` sweeps. A sweep that raised the stress is undone and the damping
+    /// halved; one that lowered it grows the damping back towards a full step. With
+    /// `tolerance`, stops once a sweep lowers the stress by less than that fraction and keeps
+    /// the lowest-stress map; without, keeps the map with the smallest largest residual (the
+    /// L∞ phase). Returns the fit of the map it started from.
+    fn descend(
+        &mut self,
+        state: &Majorisation<'_>,
+        sweeps: usize,
+        tolerance: Option<f64>,
+        images: &mut Vec<SurfacePoint>,
+        coords: &mut Vec<f64>,
+    ) -> Fit {
+        let mut start = None;
+        // Whether this sweep starts from a map restored after a failed step (it measures a
+        // map already measured, so its "decrease" says nothing about convergence).
+        let mut restored = false;
+        // The best map measured so far, with its fit.
+        let mut best: Option<(Fit, Vec<SurfacePoint>, Vec<f64>)> = None;
+        let better = |a: &Fit, b: &Fit| match tolerance {
+            Some(_) => a.stress < b.stress,
+            None => a.max < b.max,
+        };
+        for _ in 0..sweeps {
+            self.iterations += 1;
+            let moves = state.sweep(images, coords, self.damping);
+            start.get_or_insert(moves.fit);
+            let previous = best.as_ref().map(|(fit, _, _)| *fit);
+            if previous.is_some_and(|p| moves.fit.stress > p.stress) {
+                // The map this sweep measured (the last one moved to) got worse: go back.
+                if let Some((_, best_images, best_coords)) = &best {
+                    images.clone_from(best_images);
+                    coords.clone_from(best_coords);
+                }
+                self.damping *= 0.5;
+                if self.damping < MIN_DAMPING {
+                    break;
+                }
+                restored = true;
+                continue;
+            }
+            if best
+                .as_ref()
+                .is_none_or(|(fit, _, _)| better(&moves.fit, fit))
+            {
+                best = Some((moves.fit, images.clone(), coords.clone()));
+            }
+            let converged = match (tolerance, previous) {
+                (Some(tol), Some(p)) if !restored => p.stress - moves.fit.stress <= tol * p.stress,
+                _ => false,
+            };
+            restored = false;
+            if converged {
+                break;
+            }
+            *images = moves.images;
+            *coords = moves.coords;
+            self.damping = (self.damping * 1.5).min(1.0);
+        }
+        // The map the loop ended on has not been measured yet.
+        let last = measure(state.target, coords, state.dim, state.par);
+        if let Some((fit, best_images, best_coords)) = best
+            && better(&fit, &last)
+        {
+            *images = best_images;
+            *coords = best_coords;
+        }
+        start.unwrap_or(last)
+    }
+}
+
+/// First fraction of a full Gauss-Newton step: simultaneous steps of all points overshoot
+/// where neighbours correct the same residuals.
+const INITIAL_DAMPING: f64 = 0.5;
+
+/// Below this step fraction the descent has stalled.
+const MIN_DAMPING: f64 = 1e-3;
+
+/// A point's fit to fixed anchors: the embedded anchors (row-major, `dim` long each) and the
+/// distances the point should have to each.
+struct Anchors<'a> {
+    coords: &'a [f64],
+    distances: &'a [f64],
+    dim: usize,
+}
+
+impl Anchors<'_> {
+    fn stress(&self, y: &[f64]) -> f64 {
+        self.distances
+            .iter()
+            .enumerate()
+            .map(|(j, &d)| {
+                let r = d - distance(y, &self.coords[j * self.dim..(j + 1) * self.dim]);
+                r * r
+            })
+            .sum()
+    }
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Places one surface point so that its distances to `anchors` fit (eq. 22 with the anchors
+/// fixed): damped Gauss-Newton steps in barycentric coordinates from `start`, each kept only
+/// if the stress falls (halving up to four times), walking across edges; at most `steps`
+/// steps. Returns the point and its embedding.
+fn locate(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    anchors: &Anchors<'_>,
+    start: SurfacePoint,
+    steps: usize,
+) -> (SurfacePoint, Vec<f64>) {
+    let dim = anchors.dim;
+    let mut point = normalised(start);
+    let mut y = embedding.point(&point, &surface.triangles);
+    let mut stress = anchors.stress(&y);
+    for _ in 0..steps {
+        let corners = surface.triangles[point.face as usize];
+        let psi = corners.map(|v| embedding.vertex(v));
+        let (mut a11, mut a12, mut a22, mut g1, mut g2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (j, &d) in anchors.distances.iter().enumerate() {
+            let yj = &anchors.coords[j * dim..(j + 1) * dim];
+            let delta = distance(&y, yj);
+            if delta <= 1e-300 {
+                continue;
+            }
+            let (mut p1, mut p2) = (0.0, 0.0);
+            for c in 0..dim {
+                let u = y[c] - yj[c];
+                p1 += u * (psi[1][c] - psi[0][c]);
+                p2 += u * (psi[2][c] - psi[0][c]);
+            }
+            let (p1, p2) = (p1 / delta, p2 / delta);
+            let r = delta - d;
+            a11 += p1 * p1;
+            a12 += p1 * p2;
+            a22 += p2 * p2;
+            g1 += r * p1;
+            g2 += r * p2;
+        }
+        let mu = 1e-3 * (a11 + a22) + 1e-300;
+        let (a11, a22) = (a11 + mu, a22 + mu);
+        let det = a11 * a22 - a12 * a12;
+        if !det.is_finite() || det <= 0.0 {
+            break;
+        }
+        let d1 = -(a22 * g1 - a12 * g2) / det;
+        let d2 = -(a11 * g2 - a12 * g1) / det;
+        let mut scale = 1.0;
+        let mut improved = false;
+        for _ in 0..5 {
+            let (s1, s2) = (scale * d1, scale * d2);
+            let displacement: Vec<f64> = (0..dim)
+                .map(|c| s1 * (psi[1][c] - psi[0][c]) + s2 * (psi[2][c] - psi[0][c]))
                 .collect();
-            list.extend(near.into_iter().filter(|&j| j as usize >= most - most / 2));
-            list
+            let moved = advance(embedding, surface, point, &displacement, LOCATE_HOPS);
+            let candidate = embedding.point(&moved, &surface.triangles);
+            let candidate_stress = anchors.stress(&candidate);
+            if candidate_stress < stress {
+                (point, y, stress) = (moved, candidate, candidate_stress);
+                improved = true;
+                break;
+            }
+            scale *= 0.5;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (point, y)
+}
+
+/// Anchors per vertex when a map is extended from its samples: the samples nearest the
+/// vertex's own sample.
+pub const EXTENSION_ANCHORS: usize = 6;
+
+/// Gauss-Newton steps per vertex when a map is extended.
+const EXTENSION_STEPS: usize = 8;
+
+/// Edge crossings of one step when a single point is placed: the step is checked, so it may
+/// run on through several triangles.
+const LOCATE_HOPS: usize = 16;
+
+/// The map on every vertex from the refined images of the samples: each vertex is placed
+/// against the images of the [`EXTENSION_ANCHORS`] samples nearest its own (its nearest
+/// sample along the mesh's edges), at the distances it has to those samples (eq. 22 with
+/// the samples fixed), starting from where its already placed neighbour went. Samples keep
+/// their refined images.
+pub fn extend_to_vertices(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    sources: &[u32],
+    images: &[SurfacePoint],
+    par: Par,
+) -> Result<Vec<SurfacePoint>, GmdsError> {
+    check_inputs(embedding, surface, sources, images)?;
+    let (n, dim) = (sources.len(), embedding.dimension());
+    let vertices = embedding.len();
+    if n == 0 {
+        return Err(GmdsError::BadInput("no samples to extend from".into()));
+    }
+    let placed = Mat::from_fn(n, dim, |i, c| embedding.vertex(sources[i])[c]);
+    let between = pairwise_distances(placed.as_ref(), par);
+    let near: Vec<Vec<u32>> = (0..n)
+        .map(|i| {
+            let mut order: Vec<u32> = (0..n as u32).collect();
+            let keep = EXTENSION_ANCHORS.min(n);
+            if keep < n {
+                order.select_nth_unstable_by(keep, |&a, &b| {
+                    between[(a as usize, i)].total_cmp(&between[(b as usize, i)])
+                });
+                order.truncate(keep);
+            }
+            order
+        })
+        .collect();
+    let image_coords: Vec<f64> = images
+        .iter()
+        .flat_map(|p| embedding.point(p, &surface.triangles))
+        .collect();
+    // Breadth-first from all samples at once: each vertex learns its sample and a
+    // neighbour placed before it.
+    let neighbours = surface.vertex_neighbours(vertices);
+    let mut owner = vec![u32::MAX; vertices];
+    let mut parent = vec![u32::MAX; vertices];
+    let mut map: Vec<Option<SurfacePoint>> = vec![None; vertices];
+    let mut queue = std::collections::VecDeque::with_capacity(vertices);
+    for (i, &v) in sources.iter().enumerate() {
+        if owner[v as usize] == u32::MAX {
+            owner[v as usize] = i as u32;
+            map[v as usize] = Some(normalised(images[i]));
+            queue.push_back(v);
+        }
+    }
+    let mut coords = vec![0.0; EXTENSION_ANCHORS * dim];
+    let mut distances = [0.0; EXTENSION_ANCHORS];
+    while let Some(v) = queue.pop_front() {
+        if map[v as usize].is_none() {
+            let sample = owner[v as usize] as usize;
+            let from = map[parent[v as usize] as usize].unwrap_or(images[sample]);
+            let anchors = &near[sample];
+            for (k, &j) in anchors.iter().enumerate() {
+                let j = j as usize;
+                coords[k * dim..(k + 1) * dim]
+                    .copy_from_slice(&image_coords[j * dim..(j + 1) * dim]);
+                distances[k] = embedding.distance(v, sources[j]);
+            }
+            let fit = Anchors {
+                coords: &coords[..anchors.len() * dim],
+                distances: &distances[..anchors.len()],
+                dim,
+            };
+            map[v as usize] = Some(locate(embedding, surface, &fit, from, EXTENSION_STEPS).0);
+        }
+        for &w in &neighbours[v as usize] {
+            if owner[w as usize] == u32::MAX {
+                owner[w as usize] = owner[v as usize];
+                parent[w as usize] = v;
+                queue.push_back(w);
+            }
+        }
+    }
+    map.into_iter()
+        .enumerate()
+        .map(|(v, p)| {
+            p.ok_or_else(|| {
+                GmdsError::BadInput(format!("vertex {v} is not connected to any sample"))
+            })
         })
         .collect()
+}
+
+/// The corner of a surface point with the largest weight: the image as a vertex.
+pub fn nearest_vertex(point: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
+    let t = triangles[point.face as usize];
+    let corner = (0..3)
+        .max_by(|&a, &b| point.barycentric[a].total_cmp(&point.barycentric[b]))
+        .unwrap_or(0);
+    t[corner]
+}
+
+/// How close a vertex map is to an involution, as a reflection's map should be: the fraction
+/// of vertices v with f(f(v)) equal to v or one of its neighbours.
+pub fn involution_fraction(surface: &Surface, image_vertex: &[u32]) -> f64 {
+    let neighbours = surface.vertex_neighbours(image_vertex.len());
+    let back = image_vertex
+        .iter()
+        .enumerate()
+        .filter(|&(v, &w)| {
+            let Some(&u) = image_vertex.get(w as usize) else {
+                return false;
+            };
+            u as usize == v || neighbours[v].contains(&u)
+        })
+        .count();
+    back as f64 / image_vertex.len().max(1) as f64
+}
+
+/// A point sitting on a vertex, re-expressed in the triangle of the vertex's fan into which
+/// `descent` (a direction in the embedding) points most: its Gauss-Newton step can then leave
+/// the vertex in that direction instead of being stuck between two triangles. Points not on a
+/// vertex come back unchanged.
+fn turn_towards(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    point: SurfacePoint,
+    descent: &[f64],
+) -> SurfacePoint {
+    let Some(corner) = (0..3).find(|&c| point.barycentric[c] >= 1.0 - 1e-12) else {
+        return point;
+    };
+    let vertex = surface.triangles[point.face as usize][corner];
+    let Some(fan) = surface.fans.get(vertex as usize) else {
+        return point;
+    };
+    let origin = embedding.vertex(vertex);
+    let mut best: Option<((bool, f64), u32, u8)> = None;
+    for &(face, c) in fan {
+        let t = surface.triangles[face as usize];
+        let (a, b) = (t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]);
+        let (pa, pb) = (embedding.vertex(a), embedding.vertex(b));
+        let (mut aa, mut ab, mut bb, mut da, mut db) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for k in 0..descent.len() {
+            let (ea, eb) = (pa[k] - origin[k], pb[k] - origin[k]);
+            aa += ea * ea;
+            ab += ea * eb;
+            bb += eb * eb;
+            da += ea * descent[k];
+            db += eb * descent[k];
+        }
+        let det = aa * bb - ab * ab;
+        if !det.is_finite() || det <= 0.0 {
+            continue;
+        }
+        // The descent's projection on the triangle's plane in its two edges: the triangle
+        // that contains it (both coefficients non-negative) wins; failing that (a boundary
+        // vertex pushed outwards), the one that keeps the most of it once clamped.
+        let alpha = (bb * da - ab * db) / det;
+        let beta = (aa * db - ab * da) / det;
+        let inside = alpha >= 0.0 && beta >= 0.0;
+        let gain = alpha.max(0.0) * da + beta.max(0.0) * db;
+        let rank = (inside, gain);
+        if gain > 0.0 && best.is_none_or(|(r, _, _)| rank > r) {
+            best = Some((rank, face, c));
+        }
+    }
+    match best {
+        Some((_, face, c)) => {
+            let mut barycentric = [0.0; 3];
+            barycentric[c as usize] = 1.0;
+            SurfacePoint { face, barycentric }
+        }
+        None => point,
+    }
 }
 
 /// Clamps tiny negative weights and renormalises, so a point is exactly on its face.
@@ -322,189 +844,217 @@ fn normalised(mut p: SurfacePoint) -> SurfacePoint {
     p
 }
 
-/// Mean squared residual over pairs relative to the mean squared target distance, and the
-/// largest residual relative to the largest target distance.
-fn measure(target: &[f64], coords: &[f64], n: usize, dim: usize) -> (f64, f64) {
-    let (mut squares, mut reference, mut max, mut largest) = (0.0, 0.0, 0.0f64, 0.0f64);
-    for i in 0..n {
-        let yi = &coords[i * dim..(i + 1) * dim];
-        for j in i + 1..n {
-            let d = distance(yi, &coords[j * dim..(j + 1) * dim]);
-            let t = target[i * n + j];
-            let r = t - d;
-            squares += r * r;
-            reference += t * t;
-            max = max.max(r.abs());
-            largest = largest.max(t);
-        }
+/// One step of a surface point, `step` in its triangle's barycentric coordinates (summing to
+/// zero) and the same displacement `direction` in the embedding, kept inside one triangle: a
+/// linearised step is not trusted beyond it.
+///
+/// - Inside the triangle the point moves by `step`, stopping where it meets an edge; a point
+///   stopped on an interior edge is handed to the triangle beyond.
+/// - A point on an edge whose step leaves through that edge is handed, unmoved, to the
+///   triangle beyond if `direction` points into that triangle (its next step is linearised
+///   there); otherwise (a boundary, or a fold where the best place is on the edge itself) it
+///   slides along the edge.
+/// - A point on a vertex whose step leaves its triangle turns, unmoved, into the triangle of
+///   the vertex's fan that `direction` points into, or slides along an edge of its own if
+///   that is the one.
+fn step_on_surface(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    point: SurfacePoint,
+    step: [f64; 3],
+    direction: &[f64],
+) -> SurfacePoint {
+    let b = point.barycentric;
+    let blocked: Vec<usize> = (0..3).filter(|&c| b[c] == 0.0 && step[c] < 0.0).collect();
+    if blocked.is_empty() {
+        let (moved, _, exit) = walk_within(point, step);
+        return match exit.and_then(|c| surface.across[point.face as usize][c]) {
+            Some(next) => transfer(surface, moved, next),
+            None => moved,
+        };
     }
-    (
-        squares / reference.max(f64::MIN_POSITIVE),
-        max / largest.max(f64::MIN_POSITIVE),
-    )
-}
-
-/// IRLS weights for an L^p stress: (|r| / r_max)^(p − 2), floored so no pair drops out.
-fn reweight(target: &[f64], coords: &[f64], n: usize, dim: usize, p: f64) -> Vec<f64> {
-    let mut residual = vec![0.0; n * n];
-    let mut max = 0.0f64;
-    for i in 0..n {
-        for j in i + 1..n {
-            let r = (target[i * n + j]
-                - distance(
-                    &coords[i * dim..(i + 1) * dim],
-                    &coords[j * dim..(j + 1) * dim],
-                ))
-            .abs();
-            residual[i * n + j] = r;
-            residual[j * n + i] = r;
-            max = max.max(r);
+    let zeros = b.iter().filter(|&&w| w == 0.0).count();
+    if zeros == 2 {
+        let turned = turn_towards(embedding, surface, point, direction);
+        if turned.face != point.face {
+            return turned;
         }
+    } else if let [c] = blocked[..]
+        && let Some(next) = surface.across[point.face as usize][c]
+        && points_into(embedding, surface, next, point, direction)
+    {
+        return transfer(surface, point, next);
     }
-    let max = max.max(f64::MIN_POSITIVE);
-    residual
-        .into_iter()
-        .map(|r| (r / max).powf(p - 2.0).max(1e-6))
-        .collect()
+    slide(embedding, surface, point, direction)
 }
 
-fn distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum::<f64>()
-        .sqrt()
-}
-
-/// The fixed parts of one refinement: the metric, the surface and the target distances
-/// (n × n, row-major) with the embedding's dimension.
-#[derive(Clone, Copy)]
-struct Problem<'a> {
-    embedding: &'a DiffusionEmbedding,
-    surface: &'a Surface,
-    target: &'a [f64],
-    dim: usize,
-}
-
-/// Moves point i by damped Gauss-Newton steps: one in its face's barycentric coordinates,
-/// and, while a step stops on an edge it crossed and the stress keeps falling, more from the
-/// triangle beyond (at most `MAX_HOPS` triangles per sweep).
-fn step(
-    problem: &Problem<'_>,
-    i: usize,
-    partners: &[u32],
-    weights: Option<&[f64]>,
-    images: &mut [SurfacePoint],
-    coords: &mut [f64],
-) {
-    const MAX_HOPS: usize = 16;
-    for _ in 0..MAX_HOPS {
-        if !step_in_face(problem, i, partners, weights, images, coords) {
-            return;
-        }
-    }
-}
-
-/// One damped Gauss-Newton step of point i in its face's barycentric coordinates, kept only
-/// if point i's stress falls (halving the step up to four times). True when the kept step
-/// crossed into another triangle.
-fn step_in_face(
-    problem: &Problem<'_>,
-    i: usize,
-    partners: &[u32],
-    weights: Option<&[f64]>,
-    images: &mut [SurfacePoint],
-    coords: &mut [f64],
-) -> bool {
-    let Problem {
-        embedding,
-        surface,
-        target,
-        dim,
-    } = *problem;
-    let n = images.len();
-    let point = images[i];
+/// A point on an edge moved along it by `direction`'s projection on the edge; a point on a
+/// vertex moved along whichever of its triangle's two edges there `direction` follows more.
+fn slide(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    point: SurfacePoint,
+    direction: &[f64],
+) -> SurfacePoint {
     let corners = surface.triangles[point.face as usize];
-    let psi = corners.map(|v| embedding.vertex(v));
-    // Ψ(y) = Ψ0 + β1 e1 + β2 e2 with β = (b1, b2).
-    let e1: Vec<f64> = (0..dim).map(|c| psi[1][c] - psi[0][c]).collect();
-    let e2: Vec<f64> = (0..dim).map(|c| psi[2][c] - psi[0][c]).collect();
-    let yi: Vec<f64> = coords[i * dim..(i + 1) * dim].to_vec();
-    let weight = |j: usize| weights.map_or(1.0, |w| w[i * n + j]);
-    let own_stress = |y: &[f64]| -> f64 {
-        partners
-            .iter()
-            .map(|&j| {
-                let j = j as usize;
-                let r = target[i * n + j] - distance(y, &coords[j * dim..(j + 1) * dim]);
-                weight(j) * r * r
-            })
-            .sum()
+    let along = |from: usize, to: usize| -> (f64, f64) {
+        let (p, q) = (
+            embedding.vertex(corners[from]),
+            embedding.vertex(corners[to]),
+        );
+        let (mut ee, mut de) = (0.0, 0.0);
+        for (k, &d) in direction.iter().enumerate() {
+            let e = q[k] - p[k];
+            ee += e * e;
+            de += d * e;
+        }
+        if ee > 0.0 { (de / ee, de) } else { (0.0, 0.0) }
     };
-    // Normal equations of the linearised residuals δ_j(β) − d_ij.
-    let (mut a11, mut a12, mut a22, mut g1, mut g2) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &j in partners {
-        let j = j as usize;
-        let yj = &coords[j * dim..(j + 1) * dim];
-        let delta = distance(&yi, yj);
-        if delta <= 1e-300 {
+    let free: Vec<usize> = (0..3).filter(|&c| point.barycentric[c] > 0.0).collect();
+    let mut step = [0.0; 3];
+    match free[..] {
+        [a, b] => {
+            let (t, _) = along(a, b);
+            step[b] = t;
+            step[a] = -t;
+        }
+        [v] => {
+            let best = (0..3)
+                .filter(|&o| o != v)
+                .map(|o| (o, along(v, o)))
+                .filter(|&(_, (t, _))| t > 0.0)
+                .max_by(|x, y| (x.1.0 * x.1.1).total_cmp(&(y.1.0 * y.1.1)));
+            let Some((o, (t, _))) = best else {
+                return point;
+            };
+            step[o] = t;
+            step[v] = -t;
+        }
+        _ => return point,
+    }
+    walk_within(point, step).0
+}
+
+/// Whether `direction` (a displacement in the embedding) from `point`, which lies on the
+/// edge `face` shares with its triangle, points into `face`: its least-squares expression in
+/// `face`'s edge vectors raises the weight of the corner off that edge.
+fn points_into(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    face: u32,
+    point: SurfacePoint,
+    direction: &[f64],
+) -> bool {
+    let from = surface.triangles[point.face as usize];
+    let corners = surface.triangles[face as usize];
+    let Some(off) = (0..3).find(|&k| !from.contains(&corners[k])) else {
+        return false;
+    };
+    // Edge vectors from one shared corner to the other and to the corner off the edge.
+    let (a, b) = ((off + 1) % 3, (off + 2) % 3);
+    let (pa, pb, po) = (
+        embedding.vertex(corners[a]),
+        embedding.vertex(corners[b]),
+        embedding.vertex(corners[off]),
+    );
+    let (mut ee, mut eo, mut oo, mut de, mut d_o) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (k, &d) in direction.iter().enumerate() {
+        let e = pb[k] - pa[k];
+        let o = po[k] - pa[k];
+        ee += e * e;
+        eo += e * o;
+        oo += o * o;
+        de += d * e;
+        d_o += d * o;
+    }
+    let det = ee * oo - eo * eo;
+    det.is_finite() && det > 0.0 && (ee * d_o - eo * de) / det > 0.0
+}
+
+/// Moves a surface point by `direction`, a displacement in the embedding, over the surface:
+/// in each triangle the displacement is taken in the triangle's plane (least squares in its
+/// two edge vectors); a move that leaves through an edge continues, with what is left of it,
+/// in the triangle beyond; one that would leave through a boundary, or back into the triangle
+/// just left, slides along the edge instead. A point on a vertex first turns into the
+/// triangle of its fan that the displacement points into. The move ends after `hops` edge
+/// crossings, a trust region: a linearised step is not trusted far beyond its triangle.
+fn advance(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    start: SurfacePoint,
+    direction: &[f64],
+    hops: usize,
+) -> SurfacePoint {
+    let mut point = normalised(start);
+    let mut remaining = 1.0;
+    let mut came_from = None;
+    let mut crossed = 0;
+    while crossed <= hops {
+        point = turn_towards(embedding, surface, point, direction);
+        let corners = surface.triangles[point.face as usize];
+        let psi = corners.map(|v| embedding.vertex(v));
+        let (mut a11, mut a12, mut a22, mut r1, mut r2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (c, &d) in direction.iter().enumerate() {
+            let e1 = psi[1][c] - psi[0][c];
+            let e2 = psi[2][c] - psi[0][c];
+            a11 += e1 * e1;
+            a12 += e1 * e2;
+            a22 += e2 * e2;
+            r1 += e1 * d;
+            r2 += e2 * d;
+        }
+        let det = a11 * a22 - a12 * a12;
+        if !det.is_finite() || det <= 0.0 {
+            return point;
+        }
+        let b1 = remaining * (a22 * r1 - a12 * r2) / det;
+        let b2 = remaining * (a11 * r2 - a12 * r1) / det;
+        let mut step = [-(b1 + b2), b1, b2];
+        let b = point.barycentric;
+        let blocked: Vec<usize> = (0..3).filter(|&c| b[c] == 0.0 && step[c] < 0.0).collect();
+        if let [c] = blocked[..]
+            && b.iter().filter(|&&w| w == 0.0).count() == 1
+            && let Some(next) = surface.across[point.face as usize][c]
+            && came_from != Some(next)
+        {
+            came_from = Some(point.face);
+            point = transfer(surface, point, next);
+            crossed += 1;
             continue;
         }
-        let (mut p1, mut p2) = (0.0, 0.0);
-        for c in 0..dim {
-            let u = yi[c] - yj[c];
-            p1 += u * e1[c];
-            p2 += u * e2[c];
+        if !blocked.is_empty() {
+            // Slide: drop the blocked components and take their sum back from the corners
+            // that carry weight, so the weights still sum to one.
+            let free: Vec<usize> = (0..3).filter(|&c| b[c] > 0.0).collect();
+            let dropped: f64 = blocked.iter().map(|&c| step[c]).sum();
+            for &c in &blocked {
+                step[c] = 0.0;
+            }
+            for &c in &free {
+                step[c] += dropped / free.len() as f64;
+            }
+            return walk_within(point, step).0;
         }
-        let (p1, p2) = (p1 / delta, p2 / delta);
-        let w = weight(j);
-        let r = delta - target[i * n + j];
-        a11 += w * p1 * p1;
-        a12 += w * p1 * p2;
-        a22 += w * p2 * p2;
-        g1 += w * r * p1;
-        g2 += w * r * p2;
+        let (moved, used, exit) = walk_within(point, step);
+        let Some(c) = exit else {
+            return moved;
+        };
+        let Some(next) = surface.across[point.face as usize][c] else {
+            return moved;
+        };
+        remaining *= 1.0 - used;
+        came_from = Some(point.face);
+        point = transfer(surface, moved, next);
+        crossed += 1;
     }
-    // Levenberg damping keeps the 2 × 2 system well posed on thin triangles.
-    let damping = 1e-3 * (a11 + a22) + 1e-300;
-    let (a11, a22) = (a11 + damping, a22 + damping);
-    let det = a11 * a22 - a12 * a12;
-    if det.is_nan() || det <= 0.0 || !det.is_finite() {
-        return false;
-    }
-    let d1 = -(a22 * g1 - a12 * g2) / det;
-    let d2 = -(a11 * g2 - a12 * g1) / det;
-    let before = own_stress(&yi);
-    let delta = [-(d1 + d2), d1, d2];
-    // A point on an edge whose step leaves through that edge first passes to the triangle
-    // beyond, unmoved, and steps from there.
-    if let Some(c) = (0..3).find(|&c| point.barycentric[c] == 0.0 && delta[c] < 0.0)
-        && let Some(next) = surface.across[point.face as usize][c]
-    {
-        images[i] = transfer(surface, point, next);
-        return true;
-    }
-    let mut scale = 1.0;
-    for _ in 0..5 {
-        let delta = [-(d1 + d2) * scale, d1 * scale, d2 * scale];
-        let moved = walk(surface, point, delta);
-        let y = embedding.point(&moved, &surface.triangles);
-        if own_stress(&y) < before {
-            images[i] = moved;
-            coords[i * dim..(i + 1) * dim].copy_from_slice(&y);
-            return moved.face != point.face;
-        }
-        scale *= 0.5;
-    }
-    false
+    point
 }
 
-/// Moves a surface point by a barycentric displacement (summing to zero). If the move leaves
-/// the face, the point stops where it crosses the edge and passes to the triangle across that
-/// edge (or stays on the edge at a boundary).
-fn walk(surface: &Surface, point: SurfacePoint, delta: [f64; 3]) -> SurfacePoint {
+/// Moves a point by a barycentric displacement (summing to zero) as far as its triangle
+/// allows: the point, the fraction of the displacement used, and the corner whose weight
+/// reached zero if the move was cut there.
+fn walk_within(point: SurfacePoint, delta: [f64; 3]) -> (SurfacePoint, f64, Option<usize>) {
     let b = point.barycentric;
-    // Largest fraction s of the move that keeps every weight non-negative.
     let mut s = 1.0f64;
     let mut exit = None;
     for c in 0..3 {
@@ -520,21 +1070,14 @@ fn walk(surface: &Surface, point: SurfacePoint, delta: [f64; 3]) -> SurfacePoint
     for c in 0..3 {
         moved[c] = b[c] + s * delta[c];
     }
-    let Some(c) = exit else {
-        return normalised(SurfacePoint {
-            face: point.face,
-            barycentric: moved,
-        });
-    };
-    moved[c] = 0.0;
-    let here = normalised(SurfacePoint {
+    if let Some(c) = exit {
+        moved[c] = 0.0;
+    }
+    let moved = normalised(SurfacePoint {
         face: point.face,
         barycentric: moved,
     });
-    let Some(next) = surface.across[point.face as usize][c] else {
-        return here;
-    };
-    transfer(surface, here, next)
+    (moved, s, exit)
 }
 
 /// The same point (on an edge of its triangle) expressed in the triangle `next` across that
@@ -558,28 +1101,104 @@ fn transfer(surface: &Surface, point: SurfacePoint, next: u32) -> SurfacePoint {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_walk_across_an_edge_lands_on_the_neighbour_at_the_same_place() {
-        // Two triangles sharing the edge 1-2 of a unit square.
+    /// The unit square split along 1-2, with an embedding that is a scaled copy of the
+    /// plane (two eigenvectors x and y with equal eigenvalues), and a point's position in it.
+    fn square() -> (Surface, DiffusionEmbedding) {
         let surface = Surface::new(4, &[[0, 1, 2], [2, 1, 3]]);
+        let plane = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
+        let vectors = Mat::from_fn(4, 3, |v, c| if c == 0 { 1.0 } else { plane[v][c - 1] });
+        let embedding = DiffusionEmbedding::from_parts(
+            &[0.0, 1.0, 1.0],
+            vectors.as_ref(),
+            &diffsym_distance::DiffusionParams { times: vec![0.1] },
+        )
+        .unwrap();
+        (surface, embedding)
+    }
+
+    fn position(surface: &Surface, embedding: &DiffusionEmbedding, p: &SurfacePoint) -> Vec<f64> {
+        embedding.point(p, surface.triangles())
+    }
+
+    /// The displacement in the embedding of a move (dx, dy) in the square's plane.
+    fn displacement(embedding: &DiffusionEmbedding, dx: f64, dy: f64) -> Vec<f64> {
+        (0..embedding.dimension())
+            .map(|c| {
+                let unit = embedding.vertex(1)[c] - embedding.vertex(0)[c];
+                let up = embedding.vertex(2)[c] - embedding.vertex(0)[c];
+                dx * unit + dy * up
+            })
+            .collect()
+    }
+
+    fn assert_at(
+        surface: &Surface,
+        embedding: &DiffusionEmbedding,
+        p: &SurfacePoint,
+        xy: [f64; 2],
+    ) {
+        let here = position(surface, embedding, p);
+        let origin = embedding.vertex(0);
+        let expected = displacement(embedding, xy[0], xy[1]);
+        let error: f64 = (0..here.len())
+            .map(|c| (here[c] - origin[c] - expected[c]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(error < 1e-12, "{p:?} is {error} from {xy:?}");
+        assert!(p.barycentric.iter().all(|&b| b >= 0.0));
+        assert!((p.barycentric.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_step_stops_on_the_edge_it_crosses_and_goes_on_from_the_triangle_beyond() {
+        let (surface, embedding) = square();
         let start = SurfacePoint {
             face: 0,
             barycentric: [0.6, 0.2, 0.2],
         };
-        // Push towards vertex 3's side: weight of corner 0 goes to zero and below.
-        let moved = walk(&surface, start, [-1.2, 0.6, 0.6]);
-        assert_eq!(moved.face, 1);
-        let b = moved.barycentric;
-        // On the shared edge, half-way: corners 2 and 1 of face 1 at 0.5 each, vertex 3 at 0.
-        assert!(
-            (b[0] - 0.5).abs() < 1e-12 && (b[1] - 0.5).abs() < 1e-12 && b[2] == 0.0,
-            "{b:?}"
-        );
-        // A boundary edge stops the point on it.
-        let stopped = walk(&surface, start, [0.4, -0.8, 0.4]);
+        // From (0.2, 0.2) towards (0.8, 0.8): stops on the diagonal at (0.5, 0.5), handed to
+        // triangle 1; the next step, linearised there, reaches (0.8, 0.8).
+        let towards = displacement(&embedding, 0.6, 0.6);
+        let first = step_on_surface(&embedding, &surface, start, [-1.2, 0.6, 0.6], &towards);
+        assert_eq!(first.face, 1);
+        assert_at(&surface, &embedding, &first, [0.5, 0.5]);
+        let towards = displacement(&embedding, 0.3, 0.3);
+        let second = step_on_surface(&embedding, &surface, first, [-0.3, -0.3, 0.6], &towards);
+        assert_eq!(second.face, 1);
+        assert_at(&surface, &embedding, &second, [0.8, 0.8]);
+    }
+
+    #[test]
+    fn a_boundary_stops_a_step_and_the_next_slides_along_it() {
+        let (surface, embedding) = square();
+        let start = SurfacePoint {
+            face: 0,
+            barycentric: [0.6, 0.2, 0.2],
+        };
+        // Towards −x by 0.5, +y by 0.1: the boundary x = 0 stops it at (0, 0.24); pushed the
+        // same way again it slides up the boundary by the move's y part.
+        let towards = displacement(&embedding, -0.5, 0.1);
+        let stopped = step_on_surface(&embedding, &surface, start, [0.4, -0.5, 0.1], &towards);
         assert_eq!(stopped.face, 0);
-        assert!(stopped.barycentric[1] == 0.0, "{:?}", stopped.barycentric);
-        assert!((stopped.barycentric.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert_at(&surface, &embedding, &stopped, [0.0, 0.24]);
+        let slid = step_on_surface(&embedding, &surface, stopped, [0.4, -0.5, 0.1], &towards);
+        assert_eq!(slid.face, 0);
+        assert_at(&surface, &embedding, &slid, [0.0, 0.34]);
+    }
+
+    #[test]
+    fn a_point_on_a_vertex_turns_into_the_triangle_it_is_pushed_into() {
+        let (surface, embedding) = square();
+        // Vertex 1 = (1, 0), seen from triangle 0, pushed towards (0.9, 0.5) in triangle 1.
+        let start = surface.vertex_point(1).unwrap();
+        assert_eq!(start.face, 0);
+        let towards = displacement(&embedding, -0.1, 0.5);
+        let turned = step_on_surface(&embedding, &surface, start, [-0.4, -0.1, 0.5], &towards);
+        assert_eq!(turned.face, 1, "{turned:?}");
+        assert_at(&surface, &embedding, &turned, [1.0, 0.0]);
+        let moved = step_on_surface(&embedding, &surface, turned, [0.1, -0.5, 0.4], &towards);
+        assert_eq!(moved.face, 1);
+        assert_at(&surface, &embedding, &moved, [0.9, 0.5]);
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! keeps every point on the surface.
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
-use diffsym_gmds::{GmdsParams, StressNorm, Surface, refine};
+use diffsym_gmds::{
+    GmdsParams, StressNorm, Surface, extend_to_vertices, involution_fraction, nearest_vertex,
+    refine,
+};
 use diffsym_sampler::SamplingParams;
 use diffsym_search::SymmetryKind;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -68,11 +71,15 @@ fn setup() -> Setup {
     }
 }
 
-/// Mean Euclidean distance from each image to the exact mirror image of its sample, over
-/// √area.
+/// Mean Euclidean distance from each sample's image to its exact mirror image, over √area.
 fn mirror_error(s: &Setup, images: &[SurfacePoint]) -> f64 {
-    let total: f64 = s
-        .sources
+    point_error(s, &s.sources, images)
+}
+
+/// Mean Euclidean distance from the images of `vertices` to their exact mirror images, over
+/// √area.
+fn point_error(s: &Setup, vertices: &[u32], images: &[SurfacePoint]) -> f64 {
+    let total: f64 = vertices
         .iter()
         .zip(images)
         .map(|(&v, p)| {
@@ -87,7 +94,7 @@ fn mirror_error(s: &Setup, images: &[SurfacePoint]) -> f64 {
             ((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2) + (x[2] - m[2]).powi(2)).sqrt()
         })
         .sum();
-    total / s.sources.len() as f64 / s.area.sqrt()
+    total / vertices.len() as f64 / s.area.sqrt()
 }
 
 /// GMDS on the setup's samples from `initial`.
@@ -96,7 +103,14 @@ fn refine_from(
     initial: &[SurfacePoint],
     params: &GmdsParams,
 ) -> Result<diffsym_gmds::Refined, diffsym_gmds::GmdsError> {
-    refine(&s.embedding, &s.surface, &s.sources, initial, params)
+    refine(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        initial,
+        params,
+        Par::Seq,
+    )
 }
 
 fn on_surface(s: &Setup, images: &[SurfacePoint]) {
@@ -186,4 +200,43 @@ fn mismatched_inputs_are_errors() {
     let s = setup();
     let err = refine_from(&s, &s.coarse_images[1..], &GmdsParams::default()).unwrap_err();
     assert!(err.to_string().contains("initial images"), "{err}");
+}
+
+#[test]
+fn the_refined_map_extends_to_every_vertex_near_the_true_mirror() {
+    let s = setup();
+    let refined = refine_from(&s, &s.coarse_images, &GmdsParams::default()).unwrap();
+    let clock = std::time::Instant::now();
+    let all = extend_to_vertices(
+        &s.embedding,
+        &s.surface,
+        &s.sources,
+        &refined.images,
+        Par::Seq,
+    )
+    .unwrap();
+    let seconds = clock.elapsed().as_secs_f64();
+    assert_eq!(all.len(), s.positions.len());
+    on_surface(&s, &all);
+    let vertices: Vec<u32> = (0..s.positions.len() as u32).collect();
+    let error = point_error(&s, &vertices, &all);
+    let image_vertex: Vec<u32> = all
+        .iter()
+        .map(|p| nearest_vertex(p, s.surface.triangles()))
+        .collect();
+    let involution = involution_fraction(&s.surface, &image_vertex);
+    let exact = image_vertex
+        .iter()
+        .enumerate()
+        .filter(|&(v, &w)| s.mirror[v] == w)
+        .count() as f64
+        / vertices.len() as f64;
+    eprintln!(
+        "{} vertices: mirror error {error:.4} sqrt(area), nearest vertex exact {exact:.3}, involution {involution:.3}, {seconds:.2} s",
+        vertices.len()
+    );
+    // Measured: 0.0002 √area, every nearest vertex the exact mirror, involution 1.000.
+    assert!(error < 0.001, "{error}");
+    assert!(exact > 0.99, "{exact}");
+    assert!(involution > 0.99, "{involution}");
 }

@@ -2,7 +2,9 @@
 //! regression test and the `gmds_eval` example.
 
 use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
-use diffsym_gmds::{GmdsParams, Surface, refine};
+use diffsym_gmds::{
+    GmdsParams, Surface, extend_to_vertices, involution_fraction, nearest_vertex, refine,
+};
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
 use faer::Par;
@@ -26,16 +28,18 @@ pub struct Outcome {
     pub stress_after: f64,
     pub iterations: usize,
     pub seconds: f64,
+    /// d_C of the map extended to every vertex, over an even stride of vertices.
+    pub d_c_vertices: f64,
+    /// Fraction of those vertices within 0.05·√area.
+    pub within_vertices: f64,
+    /// Fraction of vertices whose image's image is within one ring.
+    pub involution: f64,
+    /// Seconds to extend the map to every vertex.
+    pub extension_seconds: f64,
 }
 
-/// The corner of a surface point with the largest weight.
-fn nearest_vertex(p: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
-    let t = triangles[p.face as usize];
-    let c = (0..3)
-        .max_by(|&a, &b| p.barycentric[a].total_cmp(&p.barycentric[b]))
-        .unwrap_or(0);
-    t[c]
-}
+/// Vertices scored for the extended map: an even stride of about this many.
+const SCORED_VERTICES: usize = 500;
 
 /// Loads `name` (relative to `data`), runs the coarse chain and GMDS on its best
 /// non-identity symmetry, and scores both maps. None when only the identity was found.
@@ -66,7 +70,16 @@ pub fn evaluate(
         .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
         .collect();
     let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
-    let refined = refine(&embedding, &surface, &sources, &initial, gmds).unwrap();
+    let refined = refine(&embedding, &surface, &sources, &initial, gmds, Par::Seq).unwrap();
+    let clock = std::time::Instant::now();
+    let extended =
+        extend_to_vertices(&embedding, &surface, &sources, &refined.images, Par::Seq).unwrap();
+    let extension_seconds = clock.elapsed().as_secs_f64();
+    let image_vertex: Vec<u32> = extended
+        .iter()
+        .map(|p| nearest_vertex(p, &mesh.triangles))
+        .collect();
+    let involution = involution_fraction(&surface, &image_vertex);
     let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name))
         .unwrap()
         .on_cleaned(&mesh);
@@ -99,6 +112,26 @@ pub fn evaluate(
             errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
         )
     };
+    let stride = (mesh.positions.len() / SCORED_VERTICES).max(1);
+    let scored: Vec<u32> = (0..mesh.positions.len() as u32)
+        .step_by(stride)
+        .filter(|&v| partner[v as usize].is_some())
+        .collect();
+    let vertex_rows = geodesic.distances(
+        &scored
+            .iter()
+            .filter_map(|&v| partner[v as usize])
+            .collect::<Vec<_>>(),
+    );
+    let vertex_errors: Vec<f64> = scored
+        .iter()
+        .zip(&vertex_rows)
+        .map(|(&v, row)| row[image_vertex[v as usize] as usize])
+        .collect();
+    let d_c_vertices =
+        vertex_errors.iter().sum::<f64>() / vertex_errors.len().max(1) as f64 / diameter;
+    let within_vertices = vertex_errors.iter().filter(|&&e| e <= 0.05).count() as f64
+        / vertex_errors.len().max(1) as f64;
     let (d_c_before, within_before) = score(&initial);
     let (d_c_after, within_after) = score(&refined.images);
     Some(Outcome {
@@ -113,6 +146,10 @@ pub fn evaluate(
         stress_after: refined.stress_after,
         iterations: refined.iterations,
         seconds: refined.seconds,
+        d_c_vertices,
+        within_vertices,
+        involution,
+        extension_seconds,
     })
 }
 
@@ -120,7 +157,7 @@ pub fn evaluate(
 #[allow(dead_code)]
 pub fn line(o: &Outcome) -> String {
     format!(
-        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s",
+        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s; all vertices d_C {:.4} within {:.2} involution {:.2} ({:.2} s)",
         o.name,
         o.kind,
         o.samples,
@@ -131,6 +168,10 @@ pub fn line(o: &Outcome) -> String {
         o.stress_before,
         o.stress_after,
         o.iterations,
-        o.seconds
+        o.seconds,
+        o.d_c_vertices,
+        o.within_vertices,
+        o.involution,
+        o.extension_seconds
     )
 }
