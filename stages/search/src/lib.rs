@@ -26,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod coarse;
+pub mod space;
 
 use diffsym_laplacian::vec3::{cross, dot, sub};
 use std::time::{Duration, Instant};
@@ -73,6 +74,14 @@ pub struct SearchParams {
     pub dense: DenseRefinement,
     /// Most assignments kept from the enumeration (lowest distortion first).
     pub max_assignments: usize,
+    /// Representatives an assignment may leave unassigned during the enumeration: such a
+    /// representative adds no term to the partial distortion (the bound stays a lower bound)
+    /// and at the leaf it takes the dense sample, among the first
+    /// [`DenseRefinement::rank_samples`], that best repeats its distances to the others'
+    /// images. Under topological glue a representative's true partner may lie in none of
+    /// its candidate clusters (measured: kid12 recall 0.38); without this no assignment
+    /// contains the reflection.
+    pub max_free: usize,
     /// Most search nodes visited.
     pub node_budget: u64,
     /// Most time spent enumerating.
@@ -92,6 +101,7 @@ impl Default for SearchParams {
             max_stationary: 0.6,
             dense: DenseRefinement::default(),
             max_assignments: 4000,
+            max_free: 0,
             node_budget: 20_000_000,
             time_budget: Duration::from_secs(2),
         }
@@ -264,27 +274,15 @@ pub fn search(
         .map(|(i, j)| distances.get(i, j))
         .fold(0.0, f64::max)
         .max(f64::MIN_POSITIVE);
-    // Candidate images per representative; the identity is always possible.
-    let options: Vec<Vec<u32>> = (0..k)
-        .map(|r| {
-            // Parts of the representative's own chain inside the eq. 10 ball around it are the
-            // identity's basin: leaving them out keeps near-identity variants from filling the
-            // enumeration (measured: on most kids they did, and only the identity remained).
-            let mut o: Vec<u32> = candidates.clusters[r]
-                .iter()
-                .map(|c| c.image)
-                .filter(|&i| {
-                    i == r as u32
-                        || distances.get(r, i as usize)
-                            > params.local_radius * sampling.sparse_radius
-                })
-                .collect();
-            if !o.contains(&(r as u32)) {
-                o.insert(0, r as u32);
-            }
-            o
-        })
-        .collect();
+    // Parts of a representative's own chain inside the eq. 10 ball around it are the
+    // identity's basin: leaving them out keeps near-identity variants from filling the
+    // enumeration (measured: on most kids they did, and only the identity remained).
+    let options = options(
+        distances,
+        sampling,
+        candidates,
+        params.local_radius * sampling.sparse_radius,
+    );
     let mut stats = SearchStats::default();
     let mut epsilon = params.epsilon;
     let mut found;
@@ -715,6 +713,29 @@ fn local_distortion(
     if count == 0 { 0.0 } else { sum / count as f64 }
 }
 
+/// Candidate images per representative, the representative itself first when absent: its
+/// clusters' images, less those within `basin` of it (other than itself).
+fn options(
+    distances: &DistanceMatrix,
+    sampling: &Sampling,
+    candidates: &Candidates,
+    basin: f64,
+) -> Vec<Vec<u32>> {
+    (0..sampling.sparse)
+        .map(|r| {
+            let mut o: Vec<u32> = candidates.clusters[r]
+                .iter()
+                .map(|c| c.image)
+                .filter(|&i| i == r as u32 || distances.get(r, i as usize) > basin)
+                .collect();
+            if !o.contains(&(r as u32)) {
+                o.insert(0, r as u32);
+            }
+            o
+        })
+        .collect()
+}
+
 /// A complete assignment and its ranking cost (absolute units).
 #[derive(Debug, Clone)]
 struct Assignment {
@@ -738,8 +759,10 @@ fn enumerate(
     order.sort_by_key(|&r| (options[r].len(), r));
     let pairs = (k * (k - 1) / 2).max(1) as f64;
     let max_stationary = (params.max_stationary.clamp(0.0, 1.0) * k as f64).floor() as usize;
+    let n = distances.len();
     let mut state = Enumeration {
         max_stationary,
+        fill_samples: params.dense.rank_samples.clamp(k.min(n), n),
         distances,
         options,
         order: &order,
@@ -751,15 +774,20 @@ fn enumerate(
         stats,
         start,
     };
-    state.descend(0, 0.0, 0.0, 0);
+    state.descend(0, 0.0, 0.0, 0, 0);
     let mut found = std::mem::take(&mut state.found);
     found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     found.truncate(params.max_assignments);
     found
 }
 
+/// An unassigned representative during the enumeration ([`SearchParams::max_free`]).
+const FREE: u32 = u32::MAX - 1;
+
 struct Enumeration<'a> {
     max_stationary: usize,
+    /// Unassigned representatives are filled from dense samples `0..fill_samples`.
+    fill_samples: usize,
     distances: &'a DistanceMatrix,
     options: &'a [Vec<u32>],
     order: &'a [usize],
@@ -773,9 +801,9 @@ struct Enumeration<'a> {
 }
 
 impl Enumeration<'_> {
-    /// Assigns `order[depth]`, given the partial squared sum and max so far and how many
-    /// representatives stay where they are.
-    fn descend(&mut self, depth: usize, squares: f64, max: f64, stationary: usize) {
+    /// Assigns `order[depth]`, given the partial squared sum and max so far, how many
+    /// representatives stay where they are and how many are left unassigned.
+    fn descend(&mut self, depth: usize, squares: f64, max: f64, stationary: usize, free: usize) {
         if self.stats.budget_hit.is_some() {
             return;
         }
@@ -791,14 +819,23 @@ impl Enumeration<'_> {
             return;
         }
         if depth == self.order.len() {
-            let cost = match self.params.distortion {
-                Distortion::Max => max,
-                Distortion::Rms => (squares / self.pairs).sqrt(),
+            let (images, cost) = if free == 0 {
+                let cost = match self.params.distortion {
+                    Distortion::Max => max,
+                    Distortion::Rms => (squares / self.pairs).sqrt(),
+                };
+                (self.images.clone(), cost)
+            } else {
+                match self.fill(stationary) {
+                    Some(filled) => filled,
+                    None => return,
+                }
             };
-            self.found.push(Assignment {
-                images: self.images.clone(),
-                cost,
-            });
+            if cost > self.bound {
+                self.stats.nodes_pruned += 1;
+                return;
+            }
+            self.found.push(Assignment { images, cost });
             // Keep memory bounded: drop the worst half when far over the cap.
             if self.found.len() >= 4 * self.params.max_assignments.max(1) {
                 self.found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -821,7 +858,10 @@ impl Enumeration<'_> {
                 continue;
             }
             let (mut s, mut m) = (squares, max);
-            for &q in &self.order[..depth] {
+            for &q in self.order[..depth]
+                .iter()
+                .filter(|&&q| self.images[q] != FREE)
+            {
                 let e = (self.distances.get(r, q)
                     - self.distances.get(image as usize, self.images[q] as usize))
                 .abs();
@@ -837,9 +877,51 @@ impl Enumeration<'_> {
                 continue;
             }
             self.images[r] = image;
-            self.descend(depth + 1, s, m, still);
+            self.descend(depth + 1, s, m, still, free);
             self.images[r] = u32::MAX;
         }
+        // Left unassigned: no terms, so the bound so far still holds.
+        if free < self.params.max_free {
+            self.images[r] = FREE;
+            self.descend(depth + 1, squares, max, stationary, free + 1);
+            self.images[r] = u32::MAX;
+        }
+    }
+
+    /// The complete assignment and its cost: each unassigned representative takes the dense
+    /// sample (among the first `fill_samples`, unused) whose distances to the images so far
+    /// best repeat its own distances to their representatives. None when that keeps too many
+    /// representatives in place.
+    fn fill(&self, stationary: usize) -> Option<(Vec<u32>, f64)> {
+        let k = self.images.len();
+        let mut images = self.images.clone();
+        let mut still = stationary;
+        for r in 0..k {
+            if images[r] != FREE {
+                continue;
+            }
+            let mut best = (f64::INFINITY, FREE);
+            for y in 0..self.fill_samples as u32 {
+                if images.contains(&y) {
+                    continue;
+                }
+                let c: f64 = (0..k)
+                    .filter(|&q| q != r && images[q] != FREE)
+                    .map(|q| {
+                        let e = self.distances.get(r, q)
+                            - self.distances.get(y as usize, images[q] as usize);
+                        e * e
+                    })
+                    .sum();
+                if c < best.0 {
+                    best = (c, y);
+                }
+            }
+            images[r] = best.1;
+            still += usize::from(best.1 == r as u32);
+        }
+        let cost = distortion_of(self.distances, &images, self.params.distortion);
+        (still <= self.max_stationary).then_some((images, cost))
     }
 }
 
