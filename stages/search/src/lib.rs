@@ -4,6 +4,8 @@
 //! # Layout
 //!
 //! * [`coarse`]: the whole chain (distance cache → sampler → matcher → search) in one call.
+//! * [`space`]: the symmetry space (sec. 3.3): many admissible maps at a larger ε, their
+//!   distortions and the matrix of their eq. 9 distances, for the picture of fig. 5-6.
 //! * [`search`]: depth-first branch-and-bound over injective assignments of the
 //!   representatives to their candidates, pruned by the partial distortion (a lower bound of
 //!   the full one), enumerating every assignment whose distortion is at most ε; ε is relative

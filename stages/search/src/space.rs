@@ -170,9 +170,8 @@ pub fn symmetry_space(
                     .collect(),
                 distortion: cost / diameter,
                 max_distortion: distortion_of(distances, map, Distortion::Max) / diameter,
-                local_minimum: !(0..m).any(|f| {
-                    f != g && images[f].0 < cost && matrix[f * m + g] <= local_radius
-                }),
+                local_minimum: !(0..m)
+                    .any(|f| f != g && images[f].0 < cost && matrix[f * m + g] <= local_radius),
                 images: map.clone(),
             }
         })
@@ -298,7 +297,11 @@ mod tests {
         assert!(space.maps[mirrored].local_minimum);
         let minima = space.maps.iter().filter(|s| s.local_minimum).count();
         assert!((2..=40).contains(&minima), "{minima} local minima");
-        assert!(space.distance(0, mirrored) > 0.3, "{}", space.distance(0, mirrored));
+        assert!(
+            space.distance(0, mirrored) > 0.3,
+            "{}",
+            space.distance(0, mirrored)
+        );
         let matrix = space.matrix();
         assert_eq!(matrix.nrows(), m);
         assert_eq!(matrix[(1, 0)], space.distance(1, 0));
