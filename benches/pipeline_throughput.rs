@@ -31,6 +31,8 @@ fn main() {
                         ..Default::default()
                     },
                     coarse: Default::default(),
+                    gmds: Default::default(),
+                    refine: diffsym::pipeline::DEFAULT_REFINE,
                     cache: None,
                     force: true,
                     workers: StageWorkers {

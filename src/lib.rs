@@ -22,6 +22,7 @@
 pub mod cache;
 pub mod evaluate;
 pub mod inputs;
+pub mod outputs;
 pub mod pipeline;
 pub mod runtime;
 pub mod spectrum;

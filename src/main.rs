@@ -14,7 +14,7 @@ use diffsym::pipeline::{MeshOutcome, MeshStatus, RunOptions, StageWorkers, write
 use diffsym::runtime::{DEFAULT_CAPACITY, TracingOptions, init_tracing};
 use diffsym::spectrum::{Spectrum, compute_spectrum};
 use diffsym_eigensolver::EigenParams;
-use diffsym_loader::{Mesh, RawMesh, load_mesh, procedural};
+use diffsym_loader::{Mesh, load_mesh, procedural};
 use faer::Par;
 
 /// Intrinsic symmetries of non-rigid shapes under the diffusion metric.
@@ -165,6 +165,16 @@ struct CoarseOptions {
     /// Diffusion times t (unit-area mesh), comma-separated; several are combined.
     #[arg(long = "t", value_delimiter = ',', value_name = "T,...")]
     times: Vec<f64>,
+    /// How many of the best non-identity symmetries GMDS refines into dense maps.
+    #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_REFINE)]
+    refine: usize,
+    /// Stress of GMDS (eq. 22): l2 (the paper's experiments) or linf (by reweighting).
+    #[arg(long, default_value = "l2", value_parser = parse_norm)]
+    gmds_norm: diffsym_gmds::StressNorm,
+}
+
+fn parse_norm(text: &str) -> Result<diffsym_gmds::StressNorm, String> {
+    text.parse()
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -174,6 +184,13 @@ enum Metric {
 }
 
 impl CoarseOptions {
+    fn gmds(&self) -> diffsym_gmds::GmdsParams {
+        diffsym_gmds::GmdsParams {
+            norm: self.gmds_norm,
+            ..Default::default()
+        }
+    }
+
     fn params(&self) -> diffsym_search::coarse::CoarseParams {
         let mut params = diffsym_search::coarse::CoarseParams {
             metric: match self.metric {
@@ -290,6 +307,8 @@ fn main() -> ExitCode {
                 out,
                 eigen: eigen.params(),
                 coarse: coarse.params(),
+                gmds: coarse.gmds(),
+                refine: coarse.refine,
                 cache: eigen.cache(),
                 force: false,
                 workers,
@@ -510,6 +529,8 @@ fn run_command(
         out,
         eigen: eigen.params(),
         coarse: coarse.params(),
+        gmds: coarse.gmds(),
+        refine: coarse.refine,
         cache: eigen.cache(),
         force,
         workers: parse_workers(workers)?,
@@ -573,6 +594,7 @@ fn run_command(
     })?;
     bar.finish_and_clear();
     let table = write_run_table(&options.out, &result.meshes)?;
+    let page = diffsym::pipeline::write_run_report(&options.out, &result.meshes, &result.report)?;
     println!("{}", result.report.table());
     if let Some(path) = metrics {
         write_atomically(path, |f| {
@@ -591,10 +613,11 @@ fn run_command(
     }
     let failures: Vec<&MeshOutcome> = result.failures().collect();
     println!(
-        "{} meshes: {done} done, {cached} cached (unchanged since an earlier run), {} failed; table {}",
+        "{} meshes: {done} done, {cached} cached (unchanged since an earlier run), {} failed; table {}, report {}",
         result.meshes.len(),
         failures.len(),
-        table.display()
+        table.display(),
+        page.display()
     );
     if !failures.is_empty() {
         eprintln!("failed meshes:");
@@ -634,20 +657,39 @@ fn describe(outcome: &MeshOutcome) -> String {
 
 fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
     let ((positions, triangles), mirror) = procedural::demo_figure(5);
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let source = out.join("demo-figure.off");
+    let input = out.join("input");
+    std::fs::create_dir_all(&input).with_context(|| format!("creating {}", input.display()))?;
+    let source = input.join("demo-figure.off");
     write_atomically(&source, |f| write_off(f, &positions, &triangles))
         .with_context(|| format!("writing {}", source.display()))?;
-    let raw = RawMesh {
-        source: source.clone(),
-        input_faces: triangles.len(),
-        triangle_to_input: (0..triangles.len() as u32).collect(),
-        positions,
-        triangles,
-        ..Default::default()
+    // Every stage, as `diffsym run` runs them.
+    let run = RunOptions {
+        inputs: vec![source.clone()],
+        out: out.to_owned(),
+        eigen: options.params(),
+        coarse: Default::default(),
+        gmds: Default::default(),
+        refine: diffsym::pipeline::DEFAULT_REFINE,
+        cache: options.cache(),
+        force: true,
+        workers: StageWorkers::default(),
+        queue: DEFAULT_CAPACITY,
+        jobs: None,
+        cancel: None,
     };
-    let mesh = diffsym_loader::clean(raw)?;
-    println!("{}", mesh.report);
+    let result = diffsym::pipeline::run(&run, |_| {}, |_| {})?;
+    write_run_table(out, &result.meshes)?;
+    let page = diffsym::pipeline::write_run_report(out, &result.meshes, &result.report)?;
+    println!("{}", result.report.table());
+    let outcome = result
+        .meshes
+        .first()
+        .context("the demo figure did not reach the reporter")?;
+    let Some(summary) = &outcome.summary else {
+        anyhow::bail!("the demo figure failed: {}", describe(outcome));
+    };
+    // The checks only a shape with a known mirror allows.
+    let mesh = load_mesh(&source)?;
     let spectrum = compute_spectrum(&mesh, &options.params(), options.cache().as_ref(), par)?;
     print_spectrum(&mesh, &spectrum);
     // The known reflection must map every eigenfunction to ± itself (simple eigenvalues).
@@ -666,60 +708,89 @@ fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
     println!(
         "known reflection: eigenfunctions 1-19 are even or odd under it to {worst_parity:.1e} (relative)"
     );
-    // The coarse symmetries, and how close the best non-identity one comes to the known mirror.
-    let coarse = diffsym_search::coarse::coarse_symmetries(
-        &mesh.positions,
-        &mesh.triangles,
-        &spectrum.operators,
-        &spectrum.basis,
-        &Default::default(),
-        par,
-    )?;
     let scale = spectrum.operators.input_area.sqrt();
+    let distance = |p: [f64; 3], q: [f64; 3]| {
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
     let mut symmetries = Vec::new();
-    for symmetry in &coarse.result.symmetries {
-        // Mean distance of each image from the true mirror image, relative to sqrt(area).
-        let mirror_error = symmetry
+    for symmetry in &summary.symmetries {
+        // Mean distance of the coarse images from the true mirror images, over √area.
+        let coarse_error = symmetry
             .pairs
             .iter()
-            .map(|&(v, image)| {
-                let (p, q) = (
+            .map(|&[v, image]| {
+                distance(
                     mesh.positions[image as usize],
                     mesh.positions[mirror[v as usize] as usize],
-                );
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-                    / scale
+                ) / scale
             })
             .sum::<f64>()
             / symmetry.pairs.len().max(1) as f64;
         println!(
-            "symmetry {}: {:<10} distortion {:.4}  (L∞ {:.4})  mean distance of images from the true mirror images {:.3}·√area",
+            "symmetry {}: {:<10} distortion {:.4}  coarse images {:.3}·√area from the true mirror images{}",
             symmetry.id,
-            symmetry.kind.as_str(),
+            symmetry.kind,
             symmetry.distortion,
-            symmetry.max_distortion,
-            mirror_error
+            coarse_error,
+            symmetry.gmds.as_ref().map_or(String::new(), |g| format!(
+                "; GMDS stress {:.2e} -> {:.2e}, involution {:.3}",
+                g.stress_before, g.stress_after, g.involution
+            ))
         );
         symmetries.push(serde_json::json!({
             "id": symmetry.id,
-            "kind": symmetry.kind.as_str(),
-            "distortion": symmetry.distortion,
-            "max_distortion": symmetry.max_distortion,
-            "pairs": symmetry.pairs,
-            "mirror_error": mirror_error,
+            "kind": symmetry.kind,
+            "coarse_mirror_error": coarse_error,
         }));
     }
-    let summary = out.join("summary.json");
-    let mut json = spectrum_json(&mesh, &spectrum);
-    json["report"] = serde_json::to_value(&mesh.report)?;
-    json["reflection_parity_error"] = worst_parity.into();
-    json["symmetries"] = symmetries.into();
-    write_atomically(&summary, |f| {
+    // The dense map of the best non-identity symmetry, read back from best.corr: each
+    // vertex's image against its true mirror image.
+    let corr = out.join(&outcome.id).join("best.corr");
+    let text =
+        std::fs::read_to_string(&corr).with_context(|| format!("reading {}", corr.display()))?;
+    let mut total = 0.0;
+    for (v, line) in text.lines().enumerate() {
+        let fields: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}:{}", corr.display(), v + 1))?;
+        let [face, u, w1, w2] = fields[..] else {
+            anyhow::bail!("{}:{}: expected 4 fields", corr.display(), v + 1);
+        };
+        let t = mesh.triangles[face as usize - 1];
+        let weights = [u, w1, w2];
+        let image: [f64; 3] = std::array::from_fn(|k| {
+            (0..3)
+                .map(|c| weights[c] * mesh.positions[t[c] as usize][k])
+                .sum()
+        });
+        total += distance(image, mesh.positions[mirror[v] as usize]) / scale;
+    }
+    let dense_error = total / mesh.positions.len().max(1) as f64;
+    println!(
+        "best dense map (best.corr): every vertex's image {dense_error:.4}·√area from its true mirror image on average"
+    );
+    let check = out.join("demo.json");
+    let json = serde_json::json!({
+        "mesh": source,
+        "reflection_parity_error": worst_parity,
+        "dense_mirror_error": dense_error,
+        "symmetries": symmetries,
+        "cache": summary.eigenbasis.cache,
+    });
+    write_atomically(&check, |f| {
         serde_json::to_writer_pretty(std::io::BufWriter::new(f), &json)
             .map_err(std::io::Error::other)
     })
-    .with_context(|| format!("writing {}", summary.display()))?;
-    println!("wrote {} and {}", source.display(), summary.display());
+    .with_context(|| format!("writing {}", check.display()))?;
+    println!(
+        "wrote {}, {}/, {} and {}",
+        source.display(),
+        out.join(&outcome.id).display(),
+        check.display(),
+        page.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

@@ -1,5 +1,5 @@
 //! The concrete pipeline of `diffsym run`: discovery → load → laplacian → eigen (through the
-//! cache) → distance → sampler → matcher → search → reporter, on the generic
+//! cache) → distance → sampler → matcher → search → gmds → reporter, on the generic
 //! [`runtime`](crate::runtime).
 //!
 //! Resumable: each mesh's outputs are keyed by the BLAKE3 hash of its file's bytes and the
@@ -14,8 +14,11 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use diffsym_distance::{DistanceCache, DistanceMatrix, MetricKind};
+use diffsym_distance::{
+    DiffusionEmbedding, DistanceCache, DistanceMatrix, MetricKind, SurfacePoint,
+};
 use diffsym_eigensolver::EigenParams;
+use diffsym_gmds::{DenseMap, GmdsParams};
 use diffsym_laplacian::Operators;
 use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
 use diffsym_matcher::Candidates;
@@ -34,10 +37,13 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v1";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v2";
+
+/// How many of the best non-identity symmetries GMDS refines by default ("the best few").
+pub const DEFAULT_REFINE: usize = 2;
 
 /// Stage names, in pipeline order (the source row is called `source`).
-pub const STAGES: [&str; 8] = [
+pub const STAGES: [&str; 9] = [
     "load",
     "laplacian",
     "eigen",
@@ -45,6 +51,7 @@ pub const STAGES: [&str; 8] = [
     "sampler",
     "matcher",
     "search",
+    "gmds",
     "reporter",
 ];
 
@@ -82,6 +89,10 @@ pub struct RunOptions {
     pub eigen: EigenParams,
     /// Metric, sampling, matching and search parameters of the coarse symmetries.
     pub coarse: CoarseParams,
+    /// GMDS parameters of the dense maps.
+    pub gmds: GmdsParams,
+    /// How many of the best non-identity symmetries GMDS refines into dense maps.
+    pub refine: usize,
     /// Eigenbasis cache, if any.
     pub cache: Option<EigenbasisCache>,
     /// Recompute meshes whose outputs already exist.
@@ -148,6 +159,9 @@ pub struct MeshSummary {
     pub symmetries: Vec<SymmetrySummary>,
     /// How the search went.
     pub search: SearchSummary,
+    /// The mesh's other output files, relative to its folder.
+    #[serde(default)]
+    pub files: Vec<PathBuf>,
     /// Seconds per stage.
     pub timings: BTreeMap<String, f64>,
 }
@@ -165,8 +179,51 @@ pub struct SymmetrySummary {
     pub max_distortion: f64,
     /// Coarse correspondence as input vertex indices: `[vertex, image_vertex]`.
     pub pairs: Vec<[u32; 2]>,
-    /// Whether GMDS refined it (not yet: the coarse map only).
+    /// Whether GMDS refined it into a dense map (in `maps.arrow`).
     pub refined: bool,
+    /// What GMDS did, for a refined symmetry.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gmds: Option<GmdsSummary>,
+    /// The extrinsic reflection plane (fig. 4), for a refined reflection.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plane: Option<PlaneSummary>,
+}
+
+/// GMDS and the dense map of one refined symmetry in `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GmdsSummary {
+    /// Stress (eq. 22) of the coarse map on the samples, relative to the mean squared distance.
+    pub stress_before: f64,
+    /// The same after GMDS.
+    pub stress_after: f64,
+    /// Largest residual before, relative to the largest sample distance.
+    pub max_residual_before: f64,
+    /// The same after GMDS.
+    pub max_residual_after: f64,
+    /// Sweeps run.
+    pub iterations: usize,
+    /// Seconds of GMDS on the samples.
+    pub seconds: f64,
+    /// Seconds extending the map to every vertex.
+    pub extension_seconds: f64,
+    /// Fraction of vertices v with f(f(v)) within one ring of v.
+    pub involution: f64,
+    /// Global asymmetry: the largest local asymmetry (eq. 8), relative to the representatives'
+    /// diameter.
+    pub global_asymmetry: f64,
+    /// The vertex (input index) where it is reached.
+    pub worst_vertex: u32,
+}
+
+/// A reflection plane in input units: points p with normal · p = offset.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlaneSummary {
+    /// Unit normal.
+    pub normal: [f64; 3],
+    /// Offset along the normal.
+    pub offset: f64,
+    /// RMS distance of the dense map's pairs from mirror images under the plane.
+    pub rms_mirror_distance: f64,
 }
 
 /// Search counters in `summary.json`.
@@ -271,11 +328,23 @@ struct SymmetricMesh {
     result: SearchResult,
 }
 
+struct RefinedMesh {
+    symmetric: SymmetricMesh,
+    embedding: DiffusionEmbedding,
+    /// (symmetry id, its dense map), best first.
+    maps: Vec<(usize, DenseMap)>,
+}
+
 /// The parameters that change a mesh's results, as recorded in its summary and hashed into
 /// its key.
 pub fn parameters_json(options: &RunOptions) -> serde_json::Value {
     // Debug form of the coarse parameters: they change results, so they enter the key.
-    serde_json::json!({ "eigen": options.eigen, "coarse": format!("{:?}", options.coarse) })
+    serde_json::json!({
+        "eigen": options.eigen,
+        "coarse": format!("{:?}", options.coarse),
+        "gmds": format!("{:?}", options.gmds),
+        "refine": options.refine,
+    })
 }
 
 /// BLAKE3 of the file's bytes, the summary format and the parameters: the key a mesh's
@@ -536,9 +605,42 @@ pub fn run_stream(
                 result,
             })
         })
+        .stage(stage("gmds", 1), |m: SymmetricMesh| {
+            let mesh = &m.solved.mesh;
+            let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
+            let embedding =
+                DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?;
+            let sources = &m.sampling.points;
+            let mut maps = Vec::new();
+            for symmetry in m.result.symmetries.iter().skip(1).take(options.refine) {
+                let initial: Vec<SurfacePoint> = symmetry
+                    .dense_map
+                    .iter()
+                    .map(|&q| {
+                        surface
+                            .vertex_point(sources[q as usize])
+                            .ok_or_else(|| StageError::msg(format!("sample {q} is on no triangle")))
+                    })
+                    .collect::<Result<_, _>>()?;
+                let map = diffsym_gmds::dense_map(
+                    &embedding,
+                    &surface,
+                    sources,
+                    &initial,
+                    &options.gmds,
+                    Par::Seq,
+                )?;
+                maps.push((symmetry.id, map));
+            }
+            Ok::<_, StageError>(RefinedMesh {
+                symmetric: m,
+                embedding,
+                maps,
+            })
+        })
         .sink(
             SinkSpec::new("reporter").capacity(options.queue),
-            |envelope: Envelope<SymmetricMesh>| {
+            |envelope: Envelope<RefinedMesh>| {
                 on_mesh(report(
                     &options.out,
                     &parameters,
@@ -551,12 +653,13 @@ pub fn run_stream(
     Ok(run.wait())
 }
 
-/// The reporter: writes `summary.json` for a healthy mesh, describes a failed one.
+/// The reporter: writes `summary.json` and the mesh's other files (`maps.arrow`,
+/// `best.corr`, pictures) for a healthy mesh, describes a failed one.
 fn report(
     out: &Path,
     parameters: &serde_json::Value,
     metric: MetricKind,
-    envelope: Envelope<SymmetricMesh>,
+    envelope: Envelope<RefinedMesh>,
 ) -> MeshOutcome {
     let start = Instant::now();
     let mut timings: BTreeMap<String, f64> = envelope.timings.iter().cloned().collect();
@@ -574,30 +677,56 @@ fn report(
             };
         }
     };
-    let SymmetricMesh {
-        solved: SolvedMesh {
-            mesh,
-            key,
-            spectrum,
-        },
-        sampling,
-        result,
+    let RefinedMesh {
+        symmetric:
+            SymmetricMesh {
+                solved:
+                    SolvedMesh {
+                        mesh,
+                        key,
+                        spectrum,
+                    },
+                sampling,
+                result,
+            },
+        embedding,
+        maps,
     } = solved;
+    let dir = out.join(&envelope.name);
+    let analysis = match analyse(&dir, &mesh, &embedding, &sampling, &result, &maps) {
+        Ok(analysis) => analysis,
+        Err(reason) => {
+            return MeshOutcome {
+                id: envelope.name,
+                source: envelope.path,
+                status: MeshStatus::Failed {
+                    stage: "reporter".into(),
+                    reason,
+                },
+                summary: None,
+            };
+        }
+    };
     let to_input = |v: u32| mesh.vertex_to_input.get(v as usize).copied().unwrap_or(v);
     let symmetries = result
         .symmetries
         .iter()
-        .map(|s| SymmetrySummary {
-            id: s.id,
-            kind: s.kind.as_str().to_string(),
-            distortion: s.distortion,
-            max_distortion: s.max_distortion,
-            pairs: s
-                .pairs
-                .iter()
-                .map(|&(a, b)| [to_input(a), to_input(b)])
-                .collect(),
-            refined: false,
+        .map(|s| {
+            let refined = analysis.refined.iter().find(|r| r.id == s.id);
+            SymmetrySummary {
+                id: s.id,
+                kind: s.kind.as_str().to_string(),
+                distortion: s.distortion,
+                max_distortion: s.max_distortion,
+                pairs: s
+                    .pairs
+                    .iter()
+                    .map(|&(a, b)| [to_input(a), to_input(b)])
+                    .collect(),
+                refined: refined.is_some(),
+                gmds: refined.map(|r| r.gmds.clone()),
+                plane: refined.and_then(|r| r.plane.clone()),
+            }
         })
         .collect();
     let stats = &result.stats;
@@ -625,6 +754,7 @@ fn report(
         eigenvalues: basis.values.clone(),
         symmetries,
         search,
+        files: analysis.files,
         eigenbasis: EigenbasisSummary {
             worst_residual: basis.residuals.iter().cloned().fold(0.0, f64::max),
             orthonormality_error: basis.orthonormality_error,
@@ -636,15 +766,12 @@ fn report(
     timings.insert("reporter".into(), start.elapsed().as_secs_f64());
     summary.timings = timings;
     let path = summary_path(out, &envelope.name);
-    let written = path
-        .parent()
-        .map_or(Ok(()), std::fs::create_dir_all)
-        .and_then(|()| {
-            write_atomically(&path, |f| {
-                serde_json::to_writer_pretty(std::io::BufWriter::new(f), &summary)
-                    .map_err(std::io::Error::other)
-            })
-        });
+    let written = Ok(()).and_then(|()| {
+        write_atomically(&path, |f| {
+            serde_json::to_writer_pretty(std::io::BufWriter::new(f), &summary)
+                .map_err(std::io::Error::other)
+        })
+    });
     match written {
         Ok(()) => MeshOutcome {
             id: envelope.name,
@@ -662,6 +789,224 @@ fn report(
             summary: None,
         },
     }
+}
+
+/// What the reporter worked out for one refined symmetry.
+struct RefinedAnalysis {
+    id: usize,
+    gmds: GmdsSummary,
+    plane: Option<PlaneSummary>,
+}
+
+/// The reporter's per-mesh analysis and files.
+struct Analysis {
+    refined: Vec<RefinedAnalysis>,
+    files: Vec<PathBuf>,
+}
+
+/// Local asymmetry (eq. 8) and, for reflections, the plane of every refined map; writes
+/// `maps.arrow`, `best.corr` (the best refined non-identity map) and the pictures into `dir`.
+fn analyse(
+    dir: &Path,
+    mesh: &Mesh,
+    embedding: &DiffusionEmbedding,
+    sampling: &Sampling,
+    result: &SearchResult,
+    maps: &[(usize, DenseMap)],
+) -> Result<Analysis, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let normaliser = diffsym_reporter::sample_diameter(embedding, sampling.representatives());
+    let mut refined = Vec::new();
+    let mut asymmetries = Vec::new();
+    for (id, map) in maps {
+        let asymmetry = diffsym_reporter::local_asymmetry(
+            embedding,
+            diffsym_reporter::MapImages {
+                triangles: &mesh.triangles,
+                samples: &sampling.points,
+                sample_images: &map.samples.images,
+                vertex_images: &map.vertices,
+            },
+            normaliser,
+            Par::Seq,
+        )
+        .map_err(|e| e.to_string())?;
+        let kind = result
+            .symmetries
+            .iter()
+            .find(|s| s.id == *id)
+            .map(|s| s.kind);
+        let plane = (kind == Some(diffsym_search::SymmetryKind::Reflection))
+            .then(|| {
+                let pairs: Vec<(u32, u32)> = map
+                    .image_vertex
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &w)| (v as u32, w))
+                    .collect();
+                diffsym_reporter::fit_reflection_plane(&mesh.positions, &pairs)
+            })
+            .transpose()
+            .map_err(|e| e.to_string())?
+            .map(|p| PlaneSummary {
+                normal: p.normal,
+                offset: p.offset,
+                rms_mirror_distance: p.rms_mirror_distance,
+            });
+        refined.push(RefinedAnalysis {
+            id: *id,
+            gmds: GmdsSummary {
+                stress_before: map.samples.stress_before,
+                stress_after: map.samples.stress_after,
+                max_residual_before: map.samples.max_before,
+                max_residual_after: map.samples.max_after,
+                iterations: map.samples.iterations,
+                seconds: map.samples.seconds,
+                extension_seconds: map.extension_seconds,
+                involution: map.involution,
+                global_asymmetry: asymmetry.global,
+                worst_vertex: mesh.vertex_to_input[asymmetry.worst_vertex as usize],
+            },
+            plane,
+        });
+        asymmetries.push(asymmetry);
+    }
+    let symmetries: Vec<crate::outputs::RefinedSymmetry<'_>> = maps
+        .iter()
+        .zip(&asymmetries)
+        .map(|((id, map), asymmetry)| {
+            let symmetry = result.symmetries.iter().find(|s| s.id == *id);
+            crate::outputs::RefinedSymmetry {
+                id: *id,
+                kind: symmetry.map_or("other", |s| s.kind.as_str()),
+                distortion: symmetry.map_or(f64::NAN, |s| s.distortion),
+                map,
+                asymmetry: &asymmetry.per_vertex,
+            }
+        })
+        .collect();
+    let mut files = Vec::new();
+    let io = |path: &Path, e: std::io::Error| format!("{}: {e}", path.display());
+    if !symmetries.is_empty() {
+        let path = dir.join("maps.arrow");
+        crate::outputs::write_maps_arrow(&path, mesh, &symmetries).map_err(|e| io(&path, e))?;
+        files.push(PathBuf::from("maps.arrow"));
+        let path = dir.join("best.corr");
+        crate::outputs::write_corr(&path, mesh, symmetries[0].map).map_err(|e| io(&path, e))?;
+        files.push(PathBuf::from("best.corr"));
+    }
+    for (symmetry, asymmetry) in symmetries.iter().zip(&asymmetries) {
+        files.extend(
+            crate::outputs::write_pictures(
+                dir,
+                mesh,
+                embedding,
+                &sampling.points,
+                symmetry,
+                asymmetry.global,
+            )
+            .map_err(|e| e.to_string())?,
+        );
+    }
+    Ok(Analysis { refined, files })
+}
+
+/// Writes `<out>/report.html` (one static page: every mesh with its symmetries, distortions,
+/// timings, pictures and files, and the per-stage metrics) from a finished run.
+pub fn write_run_report(
+    out: &Path,
+    meshes: &[MeshOutcome],
+    metrics: &RunReport,
+) -> Result<PathBuf, diffsym_reporter::ReportError> {
+    use diffsym_reporter::html::{Link, MeshReport, MetricsTable, RunReport, SymmetryRow};
+    let href = |id: &str, file: &Path| format!("{id}/{}", file.display());
+    let meshes: Vec<MeshReport> = meshes
+        .iter()
+        .map(|m| {
+            let failure = match &m.status {
+                MeshStatus::Failed { stage, reason } => Some(format!("{stage}: {reason}")),
+                _ => None,
+            };
+            let Some(summary) = &m.summary else {
+                return MeshReport {
+                    id: m.id.clone(),
+                    failure,
+                    ..Default::default()
+                };
+            };
+            let picture = |id: usize| {
+                let name = PathBuf::from(format!("symmetry-{id}.png"));
+                summary.files.contains(&name).then(|| href(&m.id, &name))
+            };
+            let symmetries = summary
+                .symmetries
+                .iter()
+                .map(|s| SymmetryRow {
+                    id: s.id,
+                    kind: s.kind.clone(),
+                    distortion: s.distortion,
+                    global_asymmetry: s.gmds.as_ref().map(|g| g.global_asymmetry),
+                    plane: s.plane.as_ref().map(|p| diffsym_reporter::ReflectionPlane {
+                        normal: p.normal,
+                        offset: p.offset,
+                        rms_mirror_distance: p.rms_mirror_distance,
+                        pairs: summary.report.vertices,
+                    }),
+                    plane_error_degrees: None,
+                    picture: picture(s.id),
+                })
+                .collect();
+            let mut files = vec![Link {
+                label: "summary.json".into(),
+                href: format!("{}/summary.json", m.id),
+            }];
+            files.extend(summary.files.iter().map(|f| Link {
+                label: f.display().to_string(),
+                href: href(&m.id, f),
+            }));
+            MeshReport {
+                id: m.id.clone(),
+                vertices: summary.vertices,
+                faces: summary.faces,
+                symmetries,
+                timings: STAGES
+                    .iter()
+                    .filter_map(|&stage| {
+                        summary.timings.get(stage).map(|&t| (stage.to_string(), t))
+                    })
+                    .collect(),
+                thumbnail: summary
+                    .symmetries
+                    .iter()
+                    .find(|s| s.refined)
+                    .and_then(|s| picture(s.id)),
+                files,
+                failure,
+            }
+        })
+        .collect();
+    let rows = metrics.table_rows();
+    let (columns, rows) = rows
+        .split_first()
+        .map_or((Vec::new(), Vec::new()), |(h, r)| (h.clone(), r.to_vec()));
+    let done = meshes.iter().filter(|m| m.failure.is_none()).count();
+    let report = RunReport {
+        title: "diffsym run".into(),
+        summary: format!(
+            "{} meshes, {done} with results, {} failed; {:.1} s, {:.2} meshes/s",
+            meshes.len(),
+            meshes.len() - done,
+            metrics.wall_s,
+            metrics.items_per_s
+        ),
+        meshes,
+        stage_metrics: MetricsTable { columns, rows },
+        run_files: vec![Link {
+            label: "run.arrow".into(),
+            href: "run.arrow".into(),
+        }],
+    };
+    diffsym_reporter::html::write_report_html(out, &report)
 }
 
 /// Writes the run table `<out>/run.arrow` (Arrow IPC, one row per mesh) atomically.

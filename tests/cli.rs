@@ -24,22 +24,47 @@ fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity(
         "{}",
         String::from_utf8_lossy(&status.stderr)
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
+    let read = |path: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap()
+    };
+    let mesh = out.path().join("demo-figure.off");
+    let summary = read(mesh.join("summary.json"));
     assert_eq!(summary["eigenvalues"].as_array().unwrap().len(), 100);
-    assert!(summary["reflection_parity_error"].as_f64().unwrap() < 1e-6);
+    let check = read(out.path().join("demo.json"));
+    assert!(check["reflection_parity_error"].as_f64().unwrap() < 1e-6);
     // The best non-identity coarse symmetry is the figure's mirror: its images lie within
-    // 0.05·√area of the true mirror images on average (the identity's lie ~0.4 away).
+    // 0.05·√area of the true mirror images on average (the identity's lie ~0.4 away); GMDS
+    // and the extension to every vertex bring the dense map (best.corr) within 0.002·√area
+    // (measured 0.0003).
     let symmetries = summary["symmetries"].as_array().unwrap();
     assert_eq!(symmetries[0]["kind"], "identity");
     assert_eq!(symmetries[1]["kind"], "reflection");
+    assert_eq!(symmetries[1]["refined"], true);
+    let coarse = check["symmetries"].as_array().unwrap();
     assert!(
-        symmetries[1]["mirror_error"].as_f64().unwrap() < 0.05,
+        coarse[1]["coarse_mirror_error"].as_f64().unwrap() < 0.05,
         "{}",
-        symmetries[1]
+        coarse[1]
     );
-    assert!(symmetries[0]["mirror_error"].as_f64().unwrap() > 0.2);
-    assert!(out.path().join("demo-figure.off").exists());
+    assert!(coarse[0]["coarse_mirror_error"].as_f64().unwrap() > 0.2);
+    let dense = check["dense_mirror_error"].as_f64().unwrap();
+    assert!(dense < 0.002, "{dense}");
+    let gmds = &symmetries[1]["gmds"];
+    assert!(
+        gmds["stress_after"].as_f64().unwrap() < 0.01 * gmds["stress_before"].as_f64().unwrap()
+    );
+    assert!(gmds["involution"].as_f64().unwrap() > 0.99, "{gmds}");
+    assert!(symmetries[1]["plane"]["normal"].is_array());
+    for file in [
+        "maps.arrow",
+        "best.corr",
+        "symmetry-1.png",
+        "asymmetry-1.ply",
+    ] {
+        assert!(mesh.join(file).exists(), "{file}");
+    }
+    assert!(out.path().join("input/demo-figure.off").exists());
+    assert!(out.path().join("report.html").exists());
     // Second run: served by the cache.
     let again = diffsym()
         .args(["demo", "--out"])
@@ -49,9 +74,7 @@ fn demo_runs_every_stage_on_the_built_in_figure_and_finds_its_reflection_parity(
         .output()
         .unwrap();
     assert!(again.status.success());
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["cache"], "hit");
+    assert_eq!(read(out.path().join("demo.json"))["cache"], "hit");
 }
 
 #[test]

@@ -76,7 +76,7 @@ fn camel_and_bad_with_broken_files_report_every_failure_and_finish_the_rest() {
             .arg(out.path())
             .arg("--cache")
             .arg(cache.path())
-            .args(["-k", "30"])
+            .args(["-k", "30", "--refine", "0"])
             .args(extra)
             .output()
             .unwrap()
@@ -142,7 +142,15 @@ fn a_killed_run_restarts_without_duplicates_or_partial_files() {
             .arg(data.join("shrec16"))
             .arg("--out")
             .arg(out.path())
-            .args(["--no-cache", "-k", "60", "--workers", "eigen=1"])
+            .args([
+                "--no-cache",
+                "-k",
+                "60",
+                "--refine",
+                "0",
+                "--workers",
+                "eigen=1",
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -170,7 +178,7 @@ fn a_killed_run_restarts_without_duplicates_or_partial_files() {
         .arg(data.join("shrec16"))
         .arg("--out")
         .arg(out.path())
-        .args(["--no-cache", "-k", "60"])
+        .args(["--no-cache", "-k", "60", "--refine", "0"])
         .output()
         .unwrap();
     assert!(
@@ -206,7 +214,7 @@ fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
             .arg(data.join("shrec16"))
             .arg("--out")
             .arg(out.path())
-            .args(["--no-cache", "-k", "60"]);
+            .args(["--no-cache", "-k", "60", "--refine", "0"]);
         c
     };
     let child = command()
@@ -249,7 +257,16 @@ fn paths_on_stdin_are_a_collection_too() {
     let Some(data) = data() else { return };
     let out = tempfile::tempdir().unwrap();
     let mut child = diffsym()
-        .args(["run", "-", "--no-cache", "-k", "20", "--out"])
+        .args([
+            "run",
+            "-",
+            "--no-cache",
+            "-k",
+            "20",
+            "--refine",
+            "0",
+            "--out",
+        ])
         .arg(out.path())
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -272,4 +289,93 @@ fn paths_on_stdin_are_a_collection_too() {
     assert!(String::from_utf8_lossy(&output.stdout).contains("2 meshes: 2 done"));
     assert!(out.path().join("bunny.off/summary.json").exists());
     assert!(out.path().join("cow.off/summary.json").exists());
+}
+
+#[test]
+fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .args(["run", "--no-cache", "--out"])
+        .arg(out.path())
+        .arg(data.join("shrec16/kid00.off"))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let dir = out.path().join("kid00.off");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let vertices = summary["vertices"].as_u64().unwrap() as usize;
+    let refined: Vec<&serde_json::Value> = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["refined"] == true)
+        .collect();
+    assert_eq!(refined.len(), 2, "the best two non-identity symmetries");
+    assert_eq!(refined[0]["id"], 1);
+    assert_eq!(refined[0]["kind"], "reflection");
+    let gmds = &refined[0]["gmds"];
+    assert!(gmds["stress_after"].as_f64().unwrap() < gmds["stress_before"].as_f64().unwrap());
+    assert!(refined[0]["plane"]["normal"].is_array());
+    // maps.arrow: one row per vertex per refined symmetry, the DESIGN §4 columns.
+    let file = std::fs::File::open(dir.join("maps.arrow")).unwrap();
+    let reader = arrow_ipc::reader::FileReader::try_new(file, None).unwrap();
+    let names: Vec<String> = reader
+        .schema()
+        .fields()
+        .iter()
+        .map(|f| f.name().clone())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "symmetry",
+            "vertex",
+            "image_vertex",
+            "image_face",
+            "u",
+            "v",
+            "w",
+            "asymmetry"
+        ]
+    );
+    let rows: usize = reader.map(|batch| batch.unwrap().num_rows()).sum();
+    assert_eq!(rows, 2 * vertices);
+    // best.corr: a line per input vertex.
+    let corr = std::fs::read_to_string(dir.join("best.corr")).unwrap();
+    assert_eq!(corr.lines().count(), vertices);
+    for file in [
+        "symmetry-1.png",
+        "asymmetry-1.png",
+        "symmetry-1.ply",
+        "asymmetry-2.ply",
+    ] {
+        assert!(dir.join(file).exists(), "{file}");
+    }
+    let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
+    assert!(
+        page.contains("kid00.off/symmetry-1.png"),
+        "report links the picture"
+    );
+    // diffsym eval scores the dense map against the ground truth: the null pose's reflection
+    // is found (measured d_C 0.006 on 1,000 vertices; the identity scores ~0.3).
+    let eval = diffsym()
+        .args(["eval", "--json", "--data"])
+        .arg(&data)
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
+    assert!(d_c < 0.02, "d_C {d_c}: {scored}");
 }

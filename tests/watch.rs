@@ -57,7 +57,7 @@ impl Daemon {
             .arg("--out")
             .arg(out)
             .args(["--listen", &format!("127.0.0.1:{port}")])
-            .args(["-k", &k.to_string(), "--no-cache"])
+            .args(["-k", &k.to_string(), "--no-cache", "--refine", "0"])
             .args(["--settle-ms", "400", "--rescan-ms", "1000"])
             .env("RUST_LOG", "error")
             .stdout(Stdio::null())

@@ -596,6 +596,36 @@ impl RunReport {
 
     /// The aligned table, one row per stage in pipeline order, the bottleneck marked `*`.
     pub fn table(&self) -> String {
+        let rows = self.table_rows();
+        let columns = rows[0].len();
+        let widths: Vec<usize> = (0..columns)
+            .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+            .collect();
+        let mut out = String::new();
+        for row in &rows {
+            let mut line = String::new();
+            for (c, cell) in row.iter().enumerate() {
+                if c > 0 {
+                    line.push_str("  ");
+                }
+                let pad = widths[c] - cell.chars().count();
+                if c < 2 {
+                    line.push_str(cell);
+                    line.push_str(&" ".repeat(pad));
+                } else {
+                    line.push_str(&" ".repeat(pad));
+                    line.push_str(cell);
+                }
+            }
+            out.push_str(line.trim_end());
+            out.push('\n');
+        }
+        out
+    }
+
+    /// The cells of [`table`](Self::table): a header row, then one row per stage (the
+    /// bottleneck's name marked `*`).
+    pub fn table_rows(&self) -> Vec<Vec<String>> {
         let header = [
             "stage",
             "kind",
@@ -645,30 +675,7 @@ impl RunReport {
                 s.mean_queue_depth.map_or("-".into(), |d| format!("{d:.2}")),
             ]);
         }
-        let columns = header.len();
-        let widths: Vec<usize> = (0..columns)
-            .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
-            .collect();
-        let mut out = String::new();
-        for row in &rows {
-            let mut line = String::new();
-            for (c, cell) in row.iter().enumerate() {
-                if c > 0 {
-                    line.push_str("  ");
-                }
-                let pad = widths[c] - cell.chars().count();
-                if c < 2 {
-                    line.push_str(cell);
-                    line.push_str(&" ".repeat(pad));
-                } else {
-                    line.push_str(&" ".repeat(pad));
-                    line.push_str(cell);
-                }
-            }
-            out.push_str(line.trim_end());
-            out.push('\n');
-        }
-        out
+        rows
     }
 }
 

@@ -37,8 +37,9 @@ pub enum PredictedMap {
     /// Each input vertex's image vertex (0-based input index), or `None` where the map gives
     /// none.
     Vertices(Vec<Option<u32>>),
-    /// Each input vertex's image as a point on an input face.
-    SurfacePoints(Vec<InputSurfacePoint>),
+    /// Each input vertex's image as a point on an input face, or `None` where the map gives
+    /// none.
+    SurfacePoints(Vec<Option<InputSurfacePoint>>),
 }
 
 impl PredictedMap {
@@ -109,13 +110,15 @@ fn check_line_count(
 }
 
 /// Parses a SHREC'16 correspondence file for a mesh of `input_vertices` vertices and
-/// `input_faces` faces; `path` is used in errors only.
+/// `input_faces` faces; `path` is used in errors only. The line `0 0 0 0` (face 0, which
+/// the 1-based format otherwise never uses) means "no image": `diffsym run` writes it for
+/// vertices that cleaning dropped.
 pub fn parse_corr(
     text: &str,
     path: &Path,
     input_vertices: usize,
     input_faces: usize,
-) -> Result<Vec<InputSurfacePoint>, EvaluationError> {
+) -> Result<Vec<Option<InputSurfacePoint>>, EvaluationError> {
     let lines = vertex_lines(text, path)?;
     check_line_count(lines.len(), input_vertices, path)?;
     lines
@@ -136,6 +139,9 @@ pub fn parse_corr(
             let face: u64 = face
                 .parse()
                 .map_err(|e| fail(format!("face {face:?} is not an index: {e}")))?;
+            if face == 0 && [u, v, w].iter().all(|x| x.parse::<f64>() == Ok(0.0)) {
+                return Ok(None);
+            }
             if face == 0 || face > input_faces as u64 {
                 return Err(fail(format!(
                     "face {face} out of range 1..={input_faces} (1-based)"
@@ -157,10 +163,10 @@ pub fn parse_corr(
             if sum <= 0.0 {
                 return Err(fail("weights sum to 0".into()));
             }
-            Ok(InputSurfacePoint {
+            Ok(Some(InputSurfacePoint {
                 face: (face - 1) as u32,
                 barycentric: barycentric.map(|b| b / sum),
-            })
+            }))
         })
         .collect()
 }
@@ -170,7 +176,7 @@ pub fn read_corr(
     path: &Path,
     input_vertices: usize,
     input_faces: usize,
-) -> Result<Vec<InputSurfacePoint>, EvaluationError> {
+) -> Result<Vec<Option<InputSurfacePoint>>, EvaluationError> {
     parse_corr(&read_text(path)?, path, input_vertices, input_faces)
 }
 
@@ -288,13 +294,17 @@ mod tests {
 
     #[test]
     fn corr_lines_become_zero_based_faces_with_normalised_weights() {
-        let points = parse_corr(
+        let points: Vec<InputSurfacePoint> = parse_corr(
             "1 1 0 0\n3 0.25 0.25 0.5\n2 0.2 0.2 0.2\n\n",
             Path::new("a.corr"),
             3,
             3,
         )
-        .unwrap();
+        .unwrap()
+        .into_iter()
+        .flatten()
+        .collect();
+        assert_eq!(points.len(), 3);
         assert_eq!(points[0].face, 0);
         assert_eq!(points[0].barycentric, [1.0, 0.0, 0.0]);
         assert_eq!(points[1].face, 2);
@@ -305,10 +315,18 @@ mod tests {
     }
 
     #[test]
+    fn a_corr_line_of_zeros_is_a_vertex_without_image() {
+        let points = parse_corr("0 0 0 0\n1 1 0 0\n", Path::new("a.corr"), 2, 3).unwrap();
+        assert_eq!(points[0], None);
+        assert_eq!(points[1].map(|p| p.face), Some(0));
+    }
+
+    #[test]
     fn corr_errors_name_the_file_and_line() {
         let cases = [
             ("1 1 0 0\n4 1 0 0\n", "a.corr:2: face 4 out of range"),
             ("1 1 0 0\n0 1 0 0\n", "a.corr:2: face 0 out of range"),
+            ("1 1 0 0\n0 0 0 1\n", "a.corr:2: face 0 out of range"),
             (
                 "1 1 0 0\n1 x 0 0\n",
                 "a.corr:2: weight \"x\" is not a number",

@@ -143,6 +143,9 @@ impl ScoringMesh {
                 .iter()
                 .enumerate()
                 .map(|(vertex, point)| {
+                    let Some(point) = point else {
+                        return Ok(Image::Unmapped);
+                    };
                     let corners = self
                         .input_face_corners
                         .get(point.face as usize)

@@ -744,6 +744,56 @@ pub fn extend_to_vertices(
         .collect()
 }
 
+/// A symmetry refined by GMDS on the samples and carried to every vertex (sec. 5.3): what
+/// the pipeline keeps of each refined map.
+#[derive(Debug, Clone)]
+pub struct DenseMap {
+    /// The refinement on the samples, with its stress before and after.
+    pub samples: Refined,
+    /// The image of every vertex as a surface point.
+    pub vertices: Vec<SurfacePoint>,
+    /// The image of every vertex as its nearest vertex.
+    pub image_vertex: Vec<u32>,
+    /// Fraction of vertices v with f(f(v)) within one ring of v ([`involution_fraction`]).
+    pub involution: f64,
+    /// Seconds spent extending the map to the vertices.
+    pub extension_seconds: f64,
+}
+
+/// Refines the sample images `initial` ([`refine`]) and extends the result to every vertex
+/// ([`extend_to_vertices`]).
+pub fn dense_map(
+    embedding: &DiffusionEmbedding,
+    surface: &Surface,
+    sources: &[u32],
+    initial: &[SurfacePoint],
+    params: &GmdsParams,
+    par: Par,
+) -> Result<DenseMap, GmdsError> {
+    let samples = refine(embedding, surface, sources, initial, params, par)?;
+    let clock = Instant::now();
+    let vertices = extend_to_vertices(embedding, surface, sources, &samples.images, par)?;
+    let image_vertex: Vec<u32> = vertices
+        .iter()
+        .map(|p| nearest_vertex(p, &surface.triangles))
+        .collect();
+    let involution = involution_fraction(surface, &image_vertex);
+    let extension_seconds = clock.elapsed().as_secs_f64();
+    tracing::debug!(
+        vertices = vertices.len(),
+        involution,
+        extension_seconds,
+        "gmds dense map"
+    );
+    Ok(DenseMap {
+        samples,
+        vertices,
+        image_vertex,
+        involution,
+        extension_seconds,
+    })
+}
+
 /// The corner of a surface point with the largest weight: the image as a vertex.
 pub fn nearest_vertex(point: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
     let t = triangles[point.face as usize];
