@@ -624,6 +624,7 @@ pub fn run_stream(
                     .collect::<Result<_, _>>()?;
                 let map = diffsym_gmds::dense_map(
                     &embedding,
+                    &mesh.positions,
                     &surface,
                     sources,
                     &initial,

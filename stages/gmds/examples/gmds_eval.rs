@@ -2,7 +2,7 @@
 //! (eq. 23, geodesic, over the dense samples) against the ground truth before and after.
 //!
 //! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N]
-//! [--tolerance F] [--iterations I] [MESH...]`
+//! [--tolerance F] [--iterations I] [--fine I] [MESH...]`
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -25,6 +25,7 @@ fn main() {
             "--dense" => params.sampling.dense = value().parse().unwrap(),
             "--tolerance" => gmds.tolerance = value().parse().unwrap(),
             "--iterations" => gmds.max_iterations = value().parse().unwrap(),
+            "--fine" => gmds.fine_iterations = value().parse().unwrap(),
             _ => meshes.push(a),
         }
     }

@@ -209,6 +209,7 @@ fn the_refined_map_extends_to_every_vertex_near_the_true_mirror() {
     let clock = std::time::Instant::now();
     let all = extend_to_vertices(
         &s.embedding,
+        &s.positions,
         &s.surface,
         &s.sources,
         &refined.images,

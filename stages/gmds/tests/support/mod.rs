@@ -72,8 +72,15 @@ pub fn evaluate(
     let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
     let refined = refine(&embedding, &surface, &sources, &initial, gmds, Par::Seq).unwrap();
     let clock = std::time::Instant::now();
-    let extended =
-        extend_to_vertices(&embedding, &surface, &sources, &refined.images, Par::Seq).unwrap();
+    let extended = extend_to_vertices(
+        &embedding,
+        &mesh.positions,
+        &surface,
+        &sources,
+        &refined.images,
+        Par::Seq,
+    )
+    .unwrap();
     let extension_seconds = clock.elapsed().as_secs_f64();
     let image_vertex: Vec<u32> = extended
         .iter()

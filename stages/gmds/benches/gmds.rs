@@ -1,0 +1,74 @@
+//! GMDS on `tosca/david1.off` (52,565 vertices) at N = 500, 1,000 and 2,000 samples, from the
+//! coarse reflection the search finds, and the extension of the refined map to every vertex.
+//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices.
+//! `cargo bench -p diffsym-gmds --bench gmds`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_gmds::{GmdsParams, Surface, extend_to_vertices, refine};
+use diffsym_sampler::SamplingParams;
+use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use faer::Par;
+
+fn gmds(c: &mut Criterion) {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        eprintln!("skipped: no shared data (set DIFFSYM_DATA)");
+        return;
+    };
+    let mesh = diffsym_loader::load_mesh(&data.join("tosca/david1.off")).unwrap();
+    let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
+    let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
+    let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
+    let mut group = c.benchmark_group("gmds");
+    group.sample_size(10);
+    for dense in [500, 1000, 2000] {
+        let params = CoarseParams {
+            sampling: SamplingParams {
+                dense,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let coarse = coarse_symmetries(
+            &mesh.positions,
+            &mesh.triangles,
+            &operators,
+            &basis,
+            &params,
+            Par::Seq,
+        )
+        .unwrap();
+        let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
+        let sources = coarse.sampling.points.clone();
+        let initial: Vec<SurfacePoint> = coarse.result.symmetries[1]
+            .dense_map
+            .iter()
+            .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
+            .collect();
+        let gmds = GmdsParams::default();
+        group.bench_function(format!("refine N={dense}"), |b| {
+            b.iter(|| refine(&embedding, &surface, &sources, &initial, &gmds, Par::Seq).unwrap())
+        });
+        if dense == 1000 {
+            let refined =
+                refine(&embedding, &surface, &sources, &initial, &gmds, Par::Seq).unwrap();
+            group.bench_function("every vertex from N=1000", |b| {
+                b.iter(|| {
+                    extend_to_vertices(
+                        &embedding,
+                        &mesh.positions,
+                        &surface,
+                        &sources,
+                        &refined.images,
+                        Par::Seq,
+                    )
+                    .unwrap()
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, gmds);
+criterion_main!(benches);
