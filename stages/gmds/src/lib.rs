@@ -832,21 +832,37 @@ pub fn extend_to_vertices(
         if map[v as usize].is_none() {
             let sample = owner[v as usize] as usize;
             let from = map[parent[v as usize] as usize].unwrap_or(images[sample]);
-            let anchors = &near[sample];
-            for (k, &j) in anchors.iter().enumerate() {
+            // Anchors whose images sit as far from the sample's image as they sit from the
+            // sample (within a factor of two): where the map is torn, the others would pull
+            // the vertex apart.
+            let own = &image_coords[sample * dim..(sample + 1) * dim];
+            let mut count = 0;
+            for &j in &near[sample] {
                 let j = j as usize;
-                coords[k * dim..(k + 1) * dim]
-                    .copy_from_slice(&image_coords[j * dim..(j + 1) * dim]);
-                let (p, q) = (positions[v as usize], positions[sources[j] as usize]);
-                distances[k] =
-                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                let image = &image_coords[j * dim..(j + 1) * dim];
+                let spread = distance(own, image);
+                let apart = distance(
+                    &positions[sources[sample] as usize],
+                    &positions[sources[j] as usize],
+                );
+                if j != sample && !(0.5 * apart..=2.0 * apart).contains(&spread) {
+                    continue;
+                }
+                coords[count * dim..(count + 1) * dim].copy_from_slice(image);
+                distances[count] =
+                    distance(&positions[v as usize], &positions[sources[j] as usize]);
+                count += 1;
             }
-            let fit = Anchors {
-                coords: &coords[..anchors.len() * dim],
-                distances: &distances[..anchors.len()],
-                dim,
-            };
-            map[v as usize] = Some(locate(&space, surface, &fit, from, EXTENSION_STEPS).0);
+            map[v as usize] = Some(if count >= 3 {
+                let fit = Anchors {
+                    coords: &coords[..count * dim],
+                    distances: &distances[..count],
+                    dim,
+                };
+                locate(&space, surface, &fit, from, EXTENSION_STEPS).0
+            } else {
+                normalised(images[sample])
+            });
         }
         for &w in &neighbours[v as usize] {
             if owner[w as usize] == u32::MAX {

@@ -64,12 +64,12 @@ pub fn evaluate(
     let best = coarse.result.symmetries.get(1)?;
     let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
     let sources = coarse.sampling.points.clone();
+    let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
     let initial: Vec<SurfacePoint> = best
         .dense_map
         .iter()
         .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
         .collect();
-    let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
     let refined = refine(&embedding, &surface, &sources, &initial, gmds, Par::Seq).unwrap();
     let clock = std::time::Instant::now();
     let extended = extend_to_vertices(
