@@ -24,6 +24,7 @@ use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
 use diffsym_matcher::Candidates;
 use diffsym_sampler::Sampling;
 use diffsym_search::coarse::CoarseParams;
+use diffsym_search::space::SymmetrySpace;
 use diffsym_search::{SearchResult, Surface};
 use faer::Par;
 use serde::{Deserialize, Serialize};
@@ -162,6 +163,9 @@ pub struct MeshSummary {
     /// The mesh's other output files, relative to its folder.
     #[serde(default)]
     pub files: Vec<PathBuf>,
+    /// The sampled symmetry space (sec. 3.3), drawn in `symmetry-space.png`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symmetry_space: Option<SpaceSummary>,
     /// Seconds per stage.
     pub timings: BTreeMap<String, f64>,
 }
@@ -213,6 +217,19 @@ pub struct GmdsSummary {
     pub global_asymmetry: f64,
     /// The vertex (input index) where it is reached.
     pub worst_vertex: u32,
+}
+
+/// The symmetry space of a mesh in `summary.json` (sec. 3.3, fig. 5).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SpaceSummary {
+    /// Maps sampled: admissible assignments at the larger ε, the identity among them.
+    pub maps: usize,
+    /// That ε, relative to the representatives' diameter.
+    pub epsilon: f64,
+    /// Of the maps, the local minima of eq. 11.
+    pub local_minima: usize,
+    /// Share of the eq. 9 distances' structure the 2-D MDS picture keeps.
+    pub mds_captured: f64,
 }
 
 /// A reflection plane in input units: points p with normal · p = offset.
@@ -326,6 +343,7 @@ struct SymmetricMesh {
     solved: SolvedMesh,
     sampling: Sampling,
     result: SearchResult,
+    space: SymmetrySpace,
 }
 
 struct RefinedMesh {
@@ -599,10 +617,18 @@ pub fn run_stream(
                 surface,
                 &options.coarse.search,
             );
+            let space = diffsym_search::space::symmetry_space(
+                &m.distances,
+                &m.sampling,
+                &m.candidates,
+                &options.coarse.search,
+                &Default::default(),
+            );
             Ok::<_, StageError>(SymmetricMesh {
                 solved: m.solved,
                 sampling: m.sampling,
                 result,
+                space,
             })
         })
         .stage(stage("gmds", 1), |m: SymmetricMesh| {
@@ -689,12 +715,13 @@ fn report(
                     },
                 sampling,
                 result,
+                space,
             },
         embedding,
         maps,
     } = solved;
     let dir = out.join(&envelope.name);
-    let analysis = match analyse(&dir, &mesh, &embedding, &sampling, &result, &maps) {
+    let analysis = match analyse(&dir, &mesh, &embedding, &sampling, &result, &space, &maps) {
         Ok(analysis) => analysis,
         Err(reason) => {
             return MeshOutcome {
@@ -756,6 +783,7 @@ fn report(
         symmetries,
         search,
         files: analysis.files,
+        symmetry_space: analysis.symmetry_space,
         eigenbasis: EigenbasisSummary {
             worst_residual: basis.residuals.iter().cloned().fold(0.0, f64::max),
             orthonormality_error: basis.orthonormality_error,
@@ -803,6 +831,7 @@ struct RefinedAnalysis {
 struct Analysis {
     refined: Vec<RefinedAnalysis>,
     files: Vec<PathBuf>,
+    symmetry_space: Option<SpaceSummary>,
 }
 
 /// Local asymmetry (eq. 8) and, for reflections, the plane of every refined map; writes
@@ -813,6 +842,7 @@ fn analyse(
     embedding: &DiffusionEmbedding,
     sampling: &Sampling,
     result: &SearchResult,
+    space: &SymmetrySpace,
     maps: &[(usize, DenseMap)],
 ) -> Result<Analysis, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -909,8 +939,41 @@ fn analyse(
             .map_err(|e| e.to_string())?,
         );
     }
-    Ok(Analysis { refined, files })
+    let symmetry_space = if space.maps.len() >= 3 {
+        let mds =
+            diffsym_reporter::classical_mds(space.matrix().as_ref()).map_err(|e| e.to_string())?;
+        let distortions: Vec<f64> = space.maps.iter().map(|m| m.max_distortion).collect();
+        let title = format!("ε = {:.2}, {} maps", space.epsilon, space.maps.len());
+        let name = PathBuf::from("symmetry-space.png");
+        diffsym_reporter::plots::write_symmetry_space_png(
+            &dir.join(&name),
+            &[diffsym_reporter::plots::SymmetrySpacePanel {
+                title: &title,
+                points: &mds.coordinates,
+                distortions: &distortions,
+            }],
+            SPACE_PANEL,
+        )
+        .map_err(|e| e.to_string())?;
+        files.push(name);
+        Some(SpaceSummary {
+            maps: space.maps.len(),
+            epsilon: space.epsilon,
+            local_minima: space.maps.iter().filter(|m| m.local_minimum).count(),
+            mds_captured: mds.captured,
+        })
+    } else {
+        None
+    };
+    Ok(Analysis {
+        refined,
+        files,
+        symmetry_space,
+    })
 }
+
+/// Side in pixels of the symmetry-space picture.
+const SPACE_PANEL: u32 = 480;
 
 /// Writes `<out>/report.html` (one static page: every mesh with its symmetries, distortions,
 /// timings, pictures and files, and the per-stage metrics) from a finished run.

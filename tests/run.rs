@@ -357,6 +357,8 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     ] {
         assert!(dir.join(file).exists(), "{file}");
     }
+    let space = &summary["symmetry_space"];
+    assert!(space["maps"].as_u64().unwrap() >= 150, "{space}");
     let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
     assert!(
         page.contains("kid00.off/symmetry-1.png"),
