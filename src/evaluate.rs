@@ -106,8 +106,49 @@ pub struct EvalReport {
     pub failures: Vec<MeshFailure>,
     /// Aggregates: all meshes, then each folder prefix.
     pub aggregates: Vec<Aggregate>,
-    /// Where eval.csv and curves.csv were written, if anywhere.
+    /// Where eval.csv, curves.csv and curves.png were written, if anywhere.
     pub written_to: Option<PathBuf>,
+}
+
+/// One Princeton curve per group of meshes (their folder prefix) and one over all, each the
+/// mean of its meshes' curves; a single mesh draws its own.
+fn group_curves(meshes: &[MeshEvaluation]) -> Vec<diffsym_reporter::plots::ErrorCurve> {
+    let mean = |label: String, members: &[&MeshEvaluation]| {
+        let thresholds = members[0].score.curve.thresholds.clone();
+        let fractions = (0..thresholds.len())
+            .map(|t| {
+                members
+                    .iter()
+                    .map(|m| m.score.curve.fractions.get(t).copied().unwrap_or(0.0))
+                    .sum::<f64>()
+                    / members.len() as f64
+            })
+            .collect();
+        diffsym_reporter::plots::ErrorCurve {
+            label,
+            thresholds,
+            fractions,
+        }
+    };
+    let all: Vec<&MeshEvaluation> = meshes.iter().collect();
+    if all.len() == 1 {
+        return vec![mean(all[0].name.clone(), &all)];
+    }
+    let mut groups: Vec<&str> = meshes.iter().map(MeshEvaluation::group).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    let mut curves = Vec::new();
+    if !all.is_empty() {
+        curves.push(mean(format!("all ({})", all.len()), &all));
+    }
+    if groups.len() > 1 {
+        for group in groups {
+            let members: Vec<&MeshEvaluation> =
+                meshes.iter().filter(|m| m.group() == group).collect();
+            curves.push(mean(format!("{group} ({})", members.len()), &members));
+        }
+    }
+    curves
 }
 
 /// Why `diffsym eval` could not run at all (a single mesh's failure is a [`MeshFailure`]).
@@ -119,6 +160,14 @@ pub enum EvalError {
     /// The output files could not be written.
     #[error(transparent)]
     Output(EvaluationError),
+    /// The curves' picture could not be drawn or written.
+    #[error("{}: {source}", path.display())]
+    Picture {
+        /// The picture.
+        path: PathBuf,
+        /// The underlying error.
+        source: diffsym_reporter::ReportError,
+    },
     /// The output folder could not be created.
     #[error("{}: cannot create: {source}", path.display())]
     OutputFolder {
@@ -192,6 +241,15 @@ pub fn run_eval(args: &EvalArgs, par: Par) -> Result<EvalReport, EvalError> {
         })?;
         write_eval_csv(&out.join("eval.csv"), &meshes).map_err(EvalError::Output)?;
         write_curves_csv(&out.join("curves.csv"), &meshes).map_err(EvalError::Output)?;
+        if !meshes.is_empty() {
+            let path = out.join("curves.png");
+            diffsym_reporter::plots::write_error_curves_png(
+                &path,
+                &group_curves(&meshes),
+                "Princeton error curves (mean over meshes)",
+            )
+            .map_err(|source| EvalError::Picture { path, source })?;
+        }
     }
     Ok(EvalReport {
         samples: params.samples,

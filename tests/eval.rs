@@ -102,6 +102,10 @@ fn eval_scores_a_results_folder_reports_a_broken_mesh_and_writes_its_tables() {
         ",{n},{n},{n},0,0,0,0,1.5,{}",
         rows[1].rsplit(',').next().unwrap()
     )));
+    assert!(
+        out.path().join("curves.png").exists(),
+        "the curves' picture"
+    );
     let curves_csv = std::fs::read_to_string(out.path().join("curves.csv")).unwrap();
     let curves: Vec<&str> = curves_csv.lines().collect();
     assert_eq!(curves[0], "threshold,a_mirror,b_identity");

@@ -217,26 +217,17 @@ fn draw_dots_and_titles(
     root.present().map_err(|e| fail(e.to_string()))
 }
 
-/// One line of a Princeton error-curve plot: a method or a group of meshes.
+/// One line of a Princeton error-curve plot: a method or a group of meshes, as the fraction
+/// of vertices whose geodesic error / √area is at most each threshold (DESIGN.md §5; the
+/// evaluation crate computes it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ErrorCurve {
     /// Legend entry.
     pub label: String,
-    /// Per vertex, d_X(f(x), g(x)) / √area (geodesic error of the map against ground
-    /// truth); vertices without ground truth are left out by the caller.
-    pub errors: Vec<f64>,
-}
-
-/// The fraction of `errors` at or below each of `thresholds` (DESIGN.md §5); a NaN error
-/// counts as above every threshold.
-pub fn princeton_curve(errors: &[f64], thresholds: &[f64]) -> Vec<f64> {
-    let mut sorted: Vec<f64> = errors.iter().copied().filter(|e| !e.is_nan()).collect();
-    sorted.sort_by(f64::total_cmp);
-    let count = errors.len().max(1) as f64;
-    thresholds
-        .iter()
-        .map(|&t| sorted.partition_point(|&e| e <= t) as f64 / count)
-        .collect()
+    /// Thresholds, ascending, within [0, 0.25].
+    pub thresholds: Vec<f64>,
+    /// Fraction of vertices within each threshold.
+    pub fractions: Vec<f64>,
 }
 
 /// The Princeton error-curve plot: fraction of vertices below a geodesic-error threshold,
@@ -246,9 +237,15 @@ pub fn error_curves_image(
     title: &str,
     (width, height): (u32, u32),
 ) -> Result<Image, ReportError> {
-    if curves.is_empty() || width < 200 || height < 150 {
+    if curves.is_empty()
+        || width < 200
+        || height < 150
+        || curves
+            .iter()
+            .any(|c| c.thresholds.len() != c.fractions.len())
+    {
         return Err(ReportError::BadInput(format!(
-            "an error-curve plot needs at least one curve and 200 × 150 pixels ({} curves, {width} × {height})",
+            "an error-curve plot needs at least one curve, as many fractions as thresholds, and 200 × 150 pixels ({} curves, {width} × {height})",
             curves.len()
         )));
     }
@@ -257,9 +254,6 @@ pub fn error_curves_image(
         message,
     };
     font::ensure_registered().map_err(fail)?;
-    let thresholds: Vec<f64> = (0..=250)
-        .map(|i| PRINCETON_MAX_ERROR * i as f64 / 250.0)
-        .collect();
     let mut image = Image::filled(width, height, [255, 255, 255]);
     {
         let root =
@@ -281,10 +275,13 @@ pub fn error_curves_image(
             .map_err(|e| fail(e.to_string()))?;
         for (i, curve) in curves.iter().enumerate() {
             let colour = Palette99::pick(i).to_rgba();
-            let fractions = princeton_curve(&curve.errors, &thresholds);
             chart
                 .draw_series(LineSeries::new(
-                    thresholds.iter().copied().zip(fractions),
+                    curve
+                        .thresholds
+                        .iter()
+                        .copied()
+                        .zip(curve.fractions.iter().copied()),
                     colour.stroke_width(2),
                 ))
                 .map_err(|e| fail(e.to_string()))?
@@ -321,16 +318,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn princeton_curve_counts_errors_at_or_below_each_threshold() {
-        let errors = [0.0, 0.01, 0.05, 0.1, 0.3, f64::NAN];
-        let curve = princeton_curve(&errors, &[0.0, 0.05, 0.1, 0.25]);
-        let expected = [1.0 / 6.0, 3.0 / 6.0, 4.0 / 6.0, 4.0 / 6.0];
-        for (c, e) in curve.iter().zip(expected) {
-            assert!((c - e).abs() < 1e-15, "{curve:?}");
-        }
-    }
-
-    #[test]
     fn symmetry_space_dots_take_their_distortion_colour() {
         let points = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]];
         let distortions = [0.0, 0.5, 0.8, 1.0];
@@ -363,16 +350,13 @@ mod tests {
 
     #[test]
     fn error_curves_draw_one_coloured_line_per_curve() {
-        let curves = [
-            ErrorCurve {
-                label: "diffusion".into(),
-                errors: (0..100).map(|i| i as f64 * 0.001).collect(),
-            },
-            ErrorCurve {
-                label: "geodesic".into(),
-                errors: (0..100).map(|i| i as f64 * 0.003).collect(),
-            },
-        ];
+        let thresholds: Vec<f64> = (0..=50).map(|i| i as f64 * 0.005).collect();
+        let curve = |label: &str, scale: f64| ErrorCurve {
+            label: label.into(),
+            fractions: thresholds.iter().map(|t| (t / scale).min(1.0)).collect(),
+            thresholds: thresholds.clone(),
+        };
+        let curves = [curve("diffusion", 0.1), curve("geodesic", 0.3)];
         let image = error_curves_image(&curves, "error curves", (800, 560)).unwrap();
         for i in 0..2 {
             let RGBAColor(r, g, b, _) = Palette99::pick(i).to_rgba();

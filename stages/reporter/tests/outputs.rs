@@ -182,7 +182,8 @@ fn write_run(d: &Demo, root: &Path) -> PathBuf {
         &root.join("error-curves.png"),
         &[ErrorCurve {
             label: "demo".into(),
-            errors: (0..200).map(|i| i as f64 * 0.001).collect(),
+            thresholds: (0..=50).map(|i| i as f64 * 0.005).collect(),
+            fractions: (0..=50).map(|i| (i as f64 * 0.025).min(1.0)).collect(),
         }],
         "Princeton error curves",
     )
