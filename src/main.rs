@@ -165,7 +165,8 @@ struct CoarseOptions {
     /// Diffusion times t (unit-area mesh), comma-separated; several are combined.
     #[arg(long = "t", value_delimiter = ',', value_name = "T,...")]
     times: Vec<f64>,
-    /// How many of the best non-identity symmetries GMDS refines into dense maps.
+    /// How many of the best non-identity symmetries GMDS refines into dense maps; 0: the
+    /// coarse symmetries only (no dense maps, pictures or symmetry space).
     #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_REFINE)]
     refine: usize,
     /// Stress of GMDS (eq. 22): l2 (the paper's experiments) or linf (by reweighting).

@@ -92,7 +92,8 @@ pub struct RunOptions {
     pub coarse: CoarseParams,
     /// GMDS parameters of the dense maps.
     pub gmds: GmdsParams,
-    /// How many of the best non-identity symmetries GMDS refines into dense maps.
+    /// How many of the best non-identity symmetries GMDS refines into dense maps; 0: the
+    /// coarse symmetries only (no dense maps, pictures or symmetry space).
     pub refine: usize,
     /// Eigenbasis cache, if any.
     pub cache: Option<EigenbasisCache>,
@@ -343,7 +344,8 @@ struct SymmetricMesh {
     solved: SolvedMesh,
     sampling: Sampling,
     result: SearchResult,
-    space: SymmetrySpace,
+    /// The sampled symmetry space, when dense maps are made (`refine` > 0).
+    space: Option<SymmetrySpace>,
 }
 
 struct RefinedMesh {
@@ -617,13 +619,15 @@ pub fn run_stream(
                 surface,
                 &options.coarse.search,
             );
-            let space = diffsym_search::space::symmetry_space(
-                &m.distances,
-                &m.sampling,
-                &m.candidates,
-                &options.coarse.search,
-                &Default::default(),
-            );
+            let space = (options.refine > 0).then(|| {
+                diffsym_search::space::symmetry_space(
+                    &m.distances,
+                    &m.sampling,
+                    &m.candidates,
+                    &options.coarse.search,
+                    &Default::default(),
+                )
+            });
             Ok::<_, StageError>(SymmetricMesh {
                 solved: m.solved,
                 sampling: m.sampling,
@@ -721,7 +725,15 @@ fn report(
         maps,
     } = solved;
     let dir = out.join(&envelope.name);
-    let analysis = match analyse(&dir, &mesh, &embedding, &sampling, &result, &space, &maps) {
+    let analysis = match analyse(
+        &dir,
+        &mesh,
+        &embedding,
+        &sampling,
+        &result,
+        space.as_ref(),
+        &maps,
+    ) {
         Ok(analysis) => analysis,
         Err(reason) => {
             return MeshOutcome {
@@ -842,7 +854,7 @@ fn analyse(
     embedding: &DiffusionEmbedding,
     sampling: &Sampling,
     result: &SearchResult,
-    space: &SymmetrySpace,
+    space: Option<&SymmetrySpace>,
     maps: &[(usize, DenseMap)],
 ) -> Result<Analysis, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -939,7 +951,7 @@ fn analyse(
             .map_err(|e| e.to_string())?,
         );
     }
-    let symmetry_space = if space.maps.len() >= 3 {
+    let symmetry_space = if let Some(space) = space.filter(|s| s.maps.len() >= 3) {
         let mds =
             diffsym_reporter::classical_mds(space.matrix().as_ref()).map_err(|e| e.to_string())?;
         let distortions: Vec<f64> = space.maps.iter().map(|m| m.max_distortion).collect();
