@@ -1,6 +1,7 @@
 //! GMDS on `tosca/david1.off` (52,565 vertices) at N = 500, 1,000 and 2,000 samples, from the
 //! coarse reflection the search finds, and the extension of the refined map to every vertex.
-//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices.
+//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices. N = 2,000
+//! is also timed with the matrix products on two threads.
 //! `cargo bench -p diffsym-gmds --bench gmds`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -49,6 +50,22 @@ fn gmds(c: &mut Criterion) {
         group.bench_function(format!("refine N={dense}"), |b| {
             b.iter(|| refine(&embedding, &surface, &sources, &initial, &gmds, Par::Seq).unwrap())
         });
+        if dense == 2000 {
+            // The matrix products on two threads (a `Par` budget of 2).
+            group.bench_function("refine N=2000, 2 threads", |b| {
+                b.iter(|| {
+                    refine(
+                        &embedding,
+                        &surface,
+                        &sources,
+                        &initial,
+                        &gmds,
+                        Par::rayon(2),
+                    )
+                    .unwrap()
+                })
+            });
+        }
         if dense == 1000 {
             let refined =
                 refine(&embedding, &surface, &sources, &initial, &gmds, Par::Seq).unwrap();

@@ -63,7 +63,7 @@ impl Default for GmdsParams {
         Self {
             norm: StressNorm::L2,
             max_iterations: 30,
-            fine_iterations: 6,
+            fine_iterations: 5,
             tolerance: 1e-3,
         }
     }
@@ -271,7 +271,7 @@ pub fn refine(
     } else {
         params.max_iterations
     };
-    schedule.descend(
+    let (_, mut last) = schedule.descend(
         &state,
         sweeps,
         Some(params.tolerance),
@@ -283,11 +283,10 @@ pub fn refine(
         // the smallest one seen.
         for exponent in [4.0, 8.0, 16.0, 32.0] {
             state.weights = Some(reweight(&target, &coords, dim, exponent, par));
-            schedule.descend(&state, 3, None, &mut images, &mut coords);
+            (_, last) = schedule.descend(&state, 3, None, &mut images, &mut coords);
         }
     }
     let iterations = schedule.iterations;
-    let last = measure(&target, &coords, dim, par);
     let (stress_after, max_after) = (last.stress, last.max);
     let seconds = clock.elapsed().as_secs_f64();
     tracing::debug!(
@@ -529,7 +528,7 @@ impl Schedule {
     /// halved; one that lowered it grows the damping back towards a full step. With
     /// `tolerance`, stops once a sweep lowers the stress by less than that fraction and keeps
     /// the lowest-stress map; without, keeps the map with the smallest largest residual (the
-    /// L∞ phase). Returns the fit of the map it started from.
+    /// L∞ phase). Returns the fits of the map it started from and of the map it kept.
     fn descend(
         &mut self,
         state: &Majorisation<'_>,
@@ -537,7 +536,7 @@ impl Schedule {
         tolerance: Option<f64>,
         images: &mut Vec<SurfacePoint>,
         coords: &mut Vec<f64>,
-    ) -> Fit {
+    ) -> (Fit, Fit) {
         let mut start = None;
         // Whether this sweep starts from a map restored after a failed step (it measures a
         // map already measured, so its "decrease" says nothing about convergence).
@@ -585,14 +584,15 @@ impl Schedule {
             self.damping = (self.damping * 1.5).min(1.0);
         }
         // The map the loop ended on has not been measured yet.
-        let last = measure(state.target, coords, state.dim, state.par);
+        let mut kept = measure(state.target, coords, state.dim, state.par);
         if let Some((fit, best_images, best_coords)) = best
-            && better(&fit, &last)
+            && better(&fit, &kept)
         {
             *images = best_images;
             *coords = best_coords;
+            kept = fit;
         }
-        start.unwrap_or(last)
+        (start.unwrap_or(kept), kept)
     }
 }
 
