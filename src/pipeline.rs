@@ -335,6 +335,8 @@ struct SampledMesh {
 
 struct MatchedMesh {
     solved: SolvedMesh,
+    /// The distance stage's embedding under the diffusion metric (None under geodesics).
+    embedding: Option<DiffusionEmbedding>,
     sampling: Sampling,
     distances: DistanceMatrix,
     candidates: Candidates,
@@ -342,6 +344,8 @@ struct MatchedMesh {
 
 struct SymmetricMesh {
     solved: SolvedMesh,
+    /// As in [`MatchedMesh`], until the gmds stage takes it.
+    embedding: Option<DiffusionEmbedding>,
     sampling: Sampling,
     result: SearchResult,
     /// The sampled symmetry space, when dense maps are made (`refine` > 0).
@@ -602,6 +606,7 @@ pub fn run_stream(
                 diffsym_matcher::candidates(&distances, &sampling, &options.coarse.matcher);
             Ok::<_, StageError>(MatchedMesh {
                 solved,
+                embedding: cache.into_embedding(),
                 sampling,
                 distances,
                 candidates,
@@ -630,16 +635,23 @@ pub fn run_stream(
             });
             Ok::<_, StageError>(SymmetricMesh {
                 solved: m.solved,
+                embedding: m.embedding,
                 sampling: m.sampling,
                 result,
                 space,
             })
         })
-        .stage(stage("gmds", 1), |m: SymmetricMesh| {
+        .stage(stage("gmds", 1), |mut m: SymmetricMesh| {
+            // GMDS measures with the diffusion embedding: the distance stage's, or, under
+            // geodesics, one made here.
+            let embedding = match m.embedding.take() {
+                Some(embedding) => embedding,
+                None => {
+                    DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?
+                }
+            };
             let mesh = &m.solved.mesh;
             let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
-            let embedding =
-                DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?;
             let sources = &m.sampling.points;
             let mut maps = Vec::new();
             for symmetry in m.result.symmetries.iter().skip(1).take(options.refine) {
@@ -720,6 +732,7 @@ fn report(
                 sampling,
                 result,
                 space,
+                ..
             },
         embedding,
         maps,

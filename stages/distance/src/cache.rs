@@ -149,6 +149,15 @@ impl DistanceCache {
         }
     }
 
+    /// The diffusion embedding, when this is the diffusion metric, the memoised rows
+    /// dropped: for a later stage that measures with it (GMDS) after the cache is done.
+    pub fn into_embedding(self) -> Option<DiffusionEmbedding> {
+        match self.backend {
+            Backend::Diffusion(e) => Some(e),
+            Backend::Geodesic(_) => None,
+        }
+    }
+
     /// True when [`DistanceCache::distance`] is cheap without rows (the diffusion metric),
     /// so algorithms may query pairs freely instead of asking for rows.
     pub fn has_direct_pairs(&self) -> bool {

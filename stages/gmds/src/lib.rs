@@ -124,21 +124,17 @@ impl Surface {
         &self.triangles
     }
 
-    /// Each vertex's neighbours along edges, sorted.
-    pub fn vertex_neighbours(&self, vertices: usize) -> Vec<Vec<u32>> {
-        let mut neighbours = vec![Vec::new(); vertices];
-        for t in &self.triangles {
-            for c in 0..3 {
-                let (a, b) = (t[c], t[(c + 1) % 3]);
-                neighbours[a as usize].push(b);
-                neighbours[b as usize].push(a);
-            }
-        }
-        for list in &mut neighbours {
-            list.sort_unstable();
-            list.dedup();
-        }
-        neighbours
+    /// The vertices sharing an edge with `v`: the other corners of its fan's triangles (an
+    /// interior neighbour comes twice, once from each triangle of the edge).
+    pub fn neighbours(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
+        self.fans
+            .get(v as usize)
+            .into_iter()
+            .flatten()
+            .flat_map(move |&(face, c)| {
+                let t = self.triangles[face as usize];
+                [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]]
+            })
     }
 
     /// A vertex as a surface point (weight 1 at its corner of some triangle).
@@ -814,7 +810,6 @@ pub fn extend_to_vertices(
     let dim = 3;
     // Breadth-first from all samples at once: each vertex learns its sample and a
     // neighbour placed before it.
-    let neighbours = surface.vertex_neighbours(vertices);
     let mut owner = vec![u32::MAX; vertices];
     let mut parent = vec![u32::MAX; vertices];
     let mut map: Vec<Option<SurfacePoint>> = vec![None; vertices];
@@ -864,7 +859,7 @@ pub fn extend_to_vertices(
                 normalised(images[sample])
             });
         }
-        for &w in &neighbours[v as usize] {
+        for w in surface.neighbours(v) {
             if owner[w as usize] == u32::MAX {
                 owner[w as usize] = owner[v as usize];
                 parent[w as usize] = v;
@@ -946,7 +941,6 @@ pub fn nearest_vertex(point: &SurfacePoint, triangles: &[[u32; 3]]) -> u32 {
 /// How close a vertex map is to an involution, as a reflection's map should be: the fraction
 /// of vertices v with f(f(v)) equal to v or one of its neighbours.
 pub fn involution_fraction(surface: &Surface, image_vertex: &[u32]) -> f64 {
-    let neighbours = surface.vertex_neighbours(image_vertex.len());
     let back = image_vertex
         .iter()
         .enumerate()
@@ -954,7 +948,7 @@ pub fn involution_fraction(surface: &Surface, image_vertex: &[u32]) -> f64 {
             let Some(&u) = image_vertex.get(w as usize) else {
                 return false;
             };
-            u as usize == v || neighbours[v].contains(&u)
+            u as usize == v || surface.neighbours(v as u32).any(|n| n == u)
         })
         .count();
     back as f64 / image_vertex.len().max(1) as f64

@@ -1098,7 +1098,7 @@ mod tests {
     use faer::Par;
 
     /// The demo figure: positions, triangles, exact mirror map, operators, eigenbasis.
-    type Demo = (
+    pub(crate) type Demo = (
         Vec<[f64; 3]>,
         Vec<[u32; 3]>,
         Vec<u32>,
@@ -1106,7 +1106,7 @@ mod tests {
         diffsym_eigensolver::Eigenbasis,
     );
 
-    fn demo() -> Demo {
+    pub(crate) fn demo() -> Demo {
         let ((positions, triangles), mirror) = diffsym_loader::procedural::demo_figure(4);
         let operators = diffsym_laplacian::assemble(&positions, &triangles).unwrap();
         let basis = diffsym_eigensolver::solve(

@@ -201,17 +201,7 @@ mod tests {
 
     #[test]
     fn the_demo_figures_space_holds_the_identity_and_its_mirror_at_a_distance() {
-        let ((positions, triangles), mirror) = diffsym_loader::procedural::demo_figure(4);
-        let operators = diffsym_laplacian::assemble(&positions, &triangles).unwrap();
-        let basis = diffsym_eigensolver::solve(
-            &operators,
-            &diffsym_eigensolver::EigenParams {
-                count: 60,
-                ..Default::default()
-            },
-            Par::Seq,
-        )
-        .unwrap();
+        let (positions, triangles, mirror, operators, basis) = crate::tests::demo();
         let params = CoarseParams {
             sampling: SamplingParams {
                 dense: 400,
