@@ -32,6 +32,7 @@ fn main() {
                     },
                     coarse: Default::default(),
                     gmds: Default::default(),
+                    report: Default::default(),
                     refine: diffsym::pipeline::DEFAULT_REFINE,
                     cache: None,
                     force: true,

@@ -461,6 +461,7 @@ impl Runner {
             .collect::<Result<_, _>>()?;
         let dense = diffsym_gmds::dense_map(
             &embedding,
+            p.spectrum.basis.vectors.as_ref(),
             &mesh.positions,
             &surface,
             sources,

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use diffsym_evaluation::EvaluationError;
-use diffsym_evaluation::maps::IndexBase;
+use diffsym_evaluation::maps::{IndexBase, read_truth};
 use diffsym_evaluation::report::{
     Aggregate, MeshEvaluation, aggregate, write_curves_csv, write_eval_csv,
 };
@@ -178,10 +178,52 @@ pub enum EvalError {
     },
 }
 
+/// The data folder holding the ground truth: `given`, else `$DIFFSYM_DATA`, else
+/// `../shared/data` above the working directory (`diffsym eval --data` and `diffsym run
+/// --data`); `None` when there is none.
+pub fn data_folder(given: Option<PathBuf>) -> Option<PathBuf> {
+    given.or_else(diffsym_loader::shared_data_dir)
+}
+
+/// The mesh file's name in the data folder (e.g. `tosca/cat0.off`; without a data folder,
+/// its last folder and file name) and the ground-truth file that name picks there
+/// (`tosca/cat.sym`; without a data folder, relative to the working directory), whether or
+/// not it exists: the lookup of `diffsym eval` and of `diffsym run`'s plane angles.
+pub fn ground_truth_path(mesh: &Path, data: Option<&Path>) -> (String, PathBuf) {
+    let name = data_relative_name(mesh, data);
+    let truth = SymmetryGroundTruth::path_for(data.unwrap_or(Path::new(".")), &name);
+    (name, truth)
+}
+
+/// A mesh's symmetry ground truth as found in the data folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FoundGroundTruth {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// Each input vertex's partner (0-based), `None` where the file gives none.
+    pub partner: Vec<Option<u32>>,
+}
+
+/// The symmetry ground truth of the mesh file `mesh` (of `input_vertices` vertices) under
+/// `data`, found as `diffsym eval` finds it and read 1-based as the shared data is;
+/// `Ok(None)` when the data folder has no file for it.
+pub fn find_ground_truth(
+    mesh: &Path,
+    input_vertices: usize,
+    data: &Path,
+) -> Result<Option<FoundGroundTruth>, EvaluationError> {
+    let (_, path) = ground_truth_path(mesh, Some(data));
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let partner = read_truth(&path, IndexBase::One, input_vertices, mesh)?;
+    Ok(Some(FoundGroundTruth { path, partner }))
+}
+
 /// Runs `diffsym eval` as `args` say: scores every mesh, writes eval.csv and curves.csv
 /// (atomically) where they go, and returns the report.
 pub fn run_eval(args: &EvalArgs, par: Par) -> Result<EvalReport, EvalError> {
-    let data = args.data.clone().or_else(diffsym_loader::shared_data_dir);
+    let data = data_folder(args.data.clone());
     let bases = IndexBases {
         map: base(args.map_base),
         truth: base(args.truth_base),
@@ -206,10 +248,8 @@ pub fn run_eval(args: &EvalArgs, par: Par) -> Result<EvalReport, EvalError> {
     };
     let out = match (&args.results, &args.mesh, &args.map) {
         (_, Some(mesh), Some(map)) => {
-            let name = data_relative_name(mesh, data.as_deref());
-            let truth = args.truth.clone().unwrap_or_else(|| {
-                SymmetryGroundTruth::path_for(data.as_deref().unwrap_or(Path::new(".")), &name)
-            });
+            let (name, found) = ground_truth_path(mesh, data.as_deref());
+            let truth = args.truth.clone().unwrap_or(found);
             let request = MeshRequest {
                 id: name.replace('/', "__"),
                 name,

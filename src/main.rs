@@ -10,7 +10,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use diffsym::cache::{EigenbasisCache, write_atomically};
-use diffsym::pipeline::{MeshOutcome, MeshStatus, RunOptions, StageWorkers, write_run_table};
+use diffsym::pipeline::{
+    MeshOutcome, MeshStatus, ReportOptions, RunOptions, StageWorkers, write_run_table,
+};
 use diffsym::runtime::{DEFAULT_CAPACITY, TracingOptions, init_tracing};
 use diffsym::spectrum::{Spectrum, compute_spectrum};
 use diffsym_eigensolver::EigenParams;
@@ -79,6 +81,8 @@ enum Command {
         eigen: EigenOptions,
         #[command(flatten)]
         coarse: CoarseOptions,
+        #[command(flatten)]
+        report: ReportFlags,
         /// Recompute meshes whose outputs already exist for the same content and parameters.
         #[arg(long)]
         force: bool,
@@ -111,6 +115,8 @@ enum Command {
         eigen: EigenOptions,
         #[command(flatten)]
         coarse: CoarseOptions,
+        #[command(flatten)]
+        report: ReportFlags,
         /// A file is read once its size and mtime are unchanged for this many milliseconds.
         #[arg(long, default_value_t = 1000)]
         settle_ms: u64,
@@ -176,6 +182,41 @@ struct CoarseOptions {
 
 fn parse_norm(text: &str) -> Result<diffsym_gmds::StressNorm, String> {
     text.parse()
+}
+
+#[derive(clap::Args)]
+struct ReportFlags {
+    /// ε of the symmetry space (sec. 3.3), relative to the representatives' diameter;
+    /// several, comma-separated, make the sweep of fig. 6 (one panel of symmetry-space.png
+    /// each, at exactly that ε). Default: one space at 0.3, doubled until 150 maps fit.
+    #[arg(long = "space-epsilon", value_delimiter = ',', value_name = "EPS,...", value_parser = parse_epsilon)]
+    space_epsilons: Vec<f64>,
+    /// The shared data folder whose ground truth (found by each mesh's name, as `eval` finds
+    /// it) the reflection planes are measured against (default: $DIFFSYM_DATA, else
+    /// ../shared/data above the working directory; none found: no angles).
+    #[arg(long, value_name = "DIR")]
+    data: Option<PathBuf>,
+}
+
+fn parse_epsilon(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(e) if e.is_finite() && e > 0.0 => Ok(e),
+        _ => Err(format!("{text:?} is not a positive number")),
+    }
+}
+
+impl ReportFlags {
+    fn options(&self) -> ReportOptions {
+        let options = ReportOptions {
+            data: diffsym::evaluate::data_folder(self.data.clone()),
+            ..Default::default()
+        };
+        if self.space_epsilons.is_empty() {
+            options
+        } else {
+            options.with_space_epsilons(&self.space_epsilons)
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -274,6 +315,7 @@ fn main() -> ExitCode {
             out,
             eigen,
             coarse,
+            report,
             force,
             workers,
             queue,
@@ -282,7 +324,7 @@ fn main() -> ExitCode {
         } => run_command(
             inputs,
             out,
-            (&eigen, &coarse),
+            (&eigen, &coarse, &report),
             force,
             workers.as_deref(),
             queue,
@@ -298,6 +340,7 @@ fn main() -> ExitCode {
             listen,
             eigen,
             coarse,
+            report,
             settle_ms,
             rescan_ms,
             workers,
@@ -316,6 +359,7 @@ fn main() -> ExitCode {
                 queue: DEFAULT_CAPACITY,
                 jobs,
                 cancel: None,
+                report: report.options(),
             };
             diffsym::watch::watch(diffsym::watch::WatchOptions {
                 dir,
@@ -518,7 +562,7 @@ fn install_interrupt_handler() -> Arc<AtomicBool> {
 fn run_command(
     inputs: Vec<PathBuf>,
     out: PathBuf,
-    (eigen, coarse): (&EigenOptions, &CoarseOptions),
+    (eigen, coarse, report): (&EigenOptions, &CoarseOptions, &ReportFlags),
     force: bool,
     workers: Option<&str>,
     queue: usize,
@@ -538,6 +582,7 @@ fn run_command(
         queue,
         jobs,
         cancel: Some(install_interrupt_handler()),
+        report: report.options(),
     };
     let terminal = std::io::stderr().is_terminal();
     let bar = indicatif::ProgressBar::hidden();
@@ -677,6 +722,7 @@ fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
         queue: DEFAULT_CAPACITY,
         jobs: None,
         cancel: None,
+        report: ReportOptions::default(),
     };
     let result = diffsym::pipeline::run(&run, |_| {}, |_| {})?;
     write_run_table(out, &result.meshes)?;

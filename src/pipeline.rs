@@ -24,7 +24,7 @@ use diffsym_loader::{CleaningReport, FileKind, Mesh, clean, parse_bytes};
 use diffsym_matcher::Candidates;
 use diffsym_sampler::Sampling;
 use diffsym_search::coarse::CoarseParams;
-use diffsym_search::space::SymmetrySpace;
+use diffsym_search::space::{SpaceParams, SymmetrySpace};
 use diffsym_search::{SearchResult, Surface};
 use faer::Par;
 use serde::{Deserialize, Serialize};
@@ -38,7 +38,7 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v2";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v3";
 
 /// How many of the best non-identity symmetries GMDS refines by default ("the best few").
 pub const DEFAULT_REFINE: usize = 2;
@@ -107,6 +107,38 @@ pub struct RunOptions {
     pub jobs: Option<usize>,
     /// Set to stop taking new meshes; in-flight ones finish.
     pub cancel: Option<Arc<AtomicBool>>,
+    /// The symmetry space's ε (or ε sweep) and the ground truth the reporter compares with.
+    pub report: ReportOptions,
+}
+
+/// What the reporter adds to the symmetries: the sampled symmetry space and, where ground
+/// truth exists, the reflection planes measured against it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportOptions {
+    /// One symmetry space per entry (sec. 3.3), each a panel of `symmetry-space.png`; several
+    /// make the ε sweep of fig. 6. Default: one, at ε = 0.3 (doubled until 150 maps fit).
+    pub space: Vec<SpaceParams>,
+    /// The shared data folder whose ground truth (found by each mesh's name, as `diffsym
+    /// eval` finds it) the reflection planes are compared with; `None`: no comparison.
+    pub data: Option<PathBuf>,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        Self {
+            space: vec![SpaceParams::default()],
+            data: None,
+        }
+    }
+}
+
+impl ReportOptions {
+    /// The ε sweep of fig. 6: one symmetry space at exactly each ε (relative to the
+    /// representatives' diameter), in the order given.
+    pub fn with_space_epsilons(mut self, epsilons: &[f64]) -> Self {
+        self.space = epsilons.iter().map(|&e| SpaceParams::exactly(e)).collect();
+        self
+    }
 }
 
 /// What became of one mesh.
@@ -164,9 +196,14 @@ pub struct MeshSummary {
     /// The mesh's other output files, relative to its folder.
     #[serde(default)]
     pub files: Vec<PathBuf>,
-    /// The sampled symmetry space (sec. 3.3), drawn in `symmetry-space.png`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub symmetry_space: Option<SpaceSummary>,
+    /// The sampled symmetry space (sec. 3.3), one entry per ε of the run (several: the sweep
+    /// of fig. 6), each a panel of `symmetry-space.png`; empty without dense maps.
+    #[serde(default)]
+    pub symmetry_space: Vec<SpaceSummary>,
+    /// The ground-truth file the reflection planes were compared with, if the run's data
+    /// folder holds one for this mesh.
+    #[serde(default)]
+    pub ground_truth: Option<PathBuf>,
     /// Seconds per stage.
     pub timings: BTreeMap<String, f64>,
 }
@@ -211,6 +248,9 @@ pub struct GmdsSummary {
     pub seconds: f64,
     /// Seconds extending the map to every vertex.
     pub extension_seconds: f64,
+    /// Seconds of the spectral polish of the vertex map (a functional map fitted on the
+    /// eigenbasis, ZoomOut-style).
+    pub polish_seconds: f64,
     /// Fraction of vertices v with f(f(v)) within one ring of v.
     pub involution: f64,
     /// Global asymmetry: the largest local asymmetry (eq. 8), relative to the representatives'
@@ -220,17 +260,24 @@ pub struct GmdsSummary {
     pub worst_vertex: u32,
 }
 
-/// The symmetry space of a mesh in `summary.json` (sec. 3.3, fig. 5).
+/// The symmetry space of a mesh at one ε in `summary.json` (sec. 3.3, fig. 5-6).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SpaceSummary {
-    /// Maps sampled: admissible assignments at the larger ε, the identity among them.
-    pub maps: usize,
-    /// That ε, relative to the representatives' diameter.
+    /// The ε asked for, relative to the representatives' diameter.
+    pub requested_epsilon: f64,
+    /// The ε used: the one asked for, or (by default) its doubling until enough maps fit.
     pub epsilon: f64,
+    /// Maps sampled: admissible assignments at that ε, the identity among them.
+    pub maps: usize,
+    /// The most maps kept (the cheapest); `maps` equal to it: more may be admissible.
+    pub max_maps: usize,
     /// Of the maps, the local minima of eq. 11.
     pub local_minima: usize,
-    /// Share of the eq. 9 distances' structure the 2-D MDS picture keeps.
-    pub mds_captured: f64,
+    /// Which budget stopped the enumeration early, if any (then more maps are admissible).
+    pub budget_hit: Option<String>,
+    /// Share of the eq. 9 distances' structure the 2-D MDS picture keeps (none for a space
+    /// of one map).
+    pub mds_captured: Option<f64>,
 }
 
 /// A reflection plane in input units: points p with normal · p = offset.
@@ -242,6 +289,10 @@ pub struct PlaneSummary {
     pub offset: f64,
     /// RMS distance of the dense map's pairs from mirror images under the plane.
     pub rms_mirror_distance: f64,
+    /// Degrees between this plane and the one fitted to the same vertices paired by the
+    /// ground truth (fig. 4); null when the run has no ground truth for the mesh.
+    #[serde(default)]
+    pub angle_to_truth_degrees: Option<f64>,
 }
 
 /// Search counters in `summary.json`.
@@ -348,8 +399,9 @@ struct SymmetricMesh {
     embedding: Option<DiffusionEmbedding>,
     sampling: Sampling,
     result: SearchResult,
-    /// The sampled symmetry space, when dense maps are made (`refine` > 0).
-    space: Option<SymmetrySpace>,
+    /// The sampled symmetry space of each of [`ReportOptions::space`] (with its parameters),
+    /// when dense maps are made (`refine` > 0).
+    spaces: Vec<(SpaceParams, SymmetrySpace)>,
 }
 
 struct RefinedMesh {
@@ -368,6 +420,8 @@ pub fn parameters_json(options: &RunOptions) -> serde_json::Value {
         "coarse": format!("{:?}", options.coarse),
         "gmds": format!("{:?}", options.gmds),
         "refine": options.refine,
+        "space": format!("{:?}", options.report.space),
+        "data": options.report.data,
     })
 }
 
@@ -624,21 +678,31 @@ pub fn run_stream(
                 surface,
                 &options.coarse.search,
             );
-            let space = (options.refine > 0).then(|| {
-                diffsym_search::space::symmetry_space(
-                    &m.distances,
-                    &m.sampling,
-                    &m.candidates,
-                    &options.coarse.search,
-                    &Default::default(),
-                )
-            });
+            // The symmetry space is drawn beside the dense maps: none without them.
+            let sweep = if options.refine > 0 {
+                options.report.space.as_slice()
+            } else {
+                &[]
+            };
+            let spaces = sweep
+                .iter()
+                .map(|space| {
+                    let sampled = diffsym_search::space::symmetry_space(
+                        &m.distances,
+                        &m.sampling,
+                        &m.candidates,
+                        &options.coarse.search,
+                        space,
+                    );
+                    (space.clone(), sampled)
+                })
+                .collect();
             Ok::<_, StageError>(SymmetricMesh {
                 solved: m.solved,
                 embedding: m.embedding,
                 sampling: m.sampling,
                 result,
-                space,
+                spaces,
             })
         })
         .stage(stage("gmds", 1), |mut m: SymmetricMesh| {
@@ -666,6 +730,7 @@ pub fn run_stream(
                     .collect::<Result<_, _>>()?;
                 let map = diffsym_gmds::dense_map(
                     &embedding,
+                    m.solved.spectrum.basis.vectors.as_ref(),
                     &mesh.positions,
                     &surface,
                     sources,
@@ -688,6 +753,7 @@ pub fn run_stream(
                     &options.out,
                     &parameters,
                     options.coarse.metric,
+                    options.report.data.as_deref(),
                     envelope,
                 ));
             },
@@ -697,11 +763,13 @@ pub fn run_stream(
 }
 
 /// The reporter: writes `summary.json` and the mesh's other files (`maps.arrow`,
-/// `best.corr`, pictures) for a healthy mesh, describes a failed one.
+/// `best.corr`, pictures) for a healthy mesh, describes a failed one. `data` is the folder
+/// holding the ground truth, if the run has one.
 fn report(
     out: &Path,
     parameters: &serde_json::Value,
     metric: MetricKind,
+    data: Option<&Path>,
     envelope: Envelope<RefinedMesh>,
 ) -> MeshOutcome {
     let start = Instant::now();
@@ -731,21 +799,25 @@ fn report(
                     },
                 sampling,
                 result,
-                space,
+                spaces,
                 ..
             },
         embedding,
         maps,
     } = solved;
     let dir = out.join(&envelope.name);
+    let truth = data
+        .filter(|_| !maps.is_empty())
+        .and_then(|data| ground_truth(&envelope.path, &mesh, data));
     let analysis = match analyse(
         &dir,
         &mesh,
         &embedding,
         &sampling,
         &result,
-        space.as_ref(),
+        &spaces,
         &maps,
+        truth.as_ref().map(|(_, partner)| partner.as_slice()),
     ) {
         Ok(analysis) => analysis,
         Err(reason) => {
@@ -809,6 +881,7 @@ fn report(
         search,
         files: analysis.files,
         symmetry_space: analysis.symmetry_space,
+        ground_truth: truth.map(|(path, _)| path),
         eigenbasis: EigenbasisSummary {
             worst_residual: basis.residuals.iter().cloned().fold(0.0, f64::max),
             orthonormality_error: basis.orthonormality_error,
@@ -856,19 +929,42 @@ struct RefinedAnalysis {
 struct Analysis {
     refined: Vec<RefinedAnalysis>,
     files: Vec<PathBuf>,
-    symmetry_space: Option<SpaceSummary>,
+    symmetry_space: Vec<SpaceSummary>,
 }
 
-/// Local asymmetry (eq. 8) and, for reflections, the plane of every refined map; writes
-/// `maps.arrow`, `best.corr` (the best refined non-identity map) and the pictures into `dir`.
+/// The symmetry ground truth of the mesh read from `source`, looked up under `data` by the
+/// mesh's name as `diffsym eval` looks it up: the file and, per cleaned vertex, its true
+/// partner. `None` (with a warning when a file exists but does not fit) otherwise.
+fn ground_truth(source: &Path, mesh: &Mesh, data: &Path) -> Option<(PathBuf, Vec<Option<u32>>)> {
+    match crate::evaluate::find_ground_truth(source, mesh.report.input_vertices, data) {
+        Ok(Some(found)) => {
+            let truth = diffsym_loader::ground_truth::SymmetryGroundTruth {
+                partner: found.partner,
+            };
+            Some((found.path, truth.on_cleaned(mesh)))
+        }
+        Ok(None) => None,
+        Err(e) => {
+            tracing::warn!(mesh = %source.display(), error = %e, "ground truth not used");
+            None
+        }
+    }
+}
+
+/// Local asymmetry (eq. 8) and, for reflections, the plane of every refined map (with its
+/// angle to the plane of the true pairs when `truth` gives each cleaned vertex's partner);
+/// writes `maps.arrow`, `best.corr` (the best refined non-identity map), the pictures and
+/// `symmetry-space.png` (a panel per sampled space) into `dir`.
+#[allow(clippy::too_many_arguments)]
 fn analyse(
     dir: &Path,
     mesh: &Mesh,
     embedding: &DiffusionEmbedding,
     sampling: &Sampling,
     result: &SearchResult,
-    space: Option<&SymmetrySpace>,
+    spaces: &[(SpaceParams, SymmetrySpace)],
     maps: &[(usize, DenseMap)],
+    truth: Option<&[Option<u32>]>,
 ) -> Result<Analysis, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let normaliser = diffsym_reporter::sample_diameter(embedding, sampling.representatives());
@@ -892,22 +988,27 @@ fn analyse(
             .iter()
             .find(|s| s.id == *id)
             .map(|s| s.kind);
+        let pairs: Vec<(u32, u32)> = map
+            .image_vertex
+            .iter()
+            .enumerate()
+            .map(|(v, &w)| (v as u32, w))
+            .collect();
         let plane = (kind == Some(diffsym_search::SymmetryKind::Reflection))
-            .then(|| {
-                let pairs: Vec<(u32, u32)> = map
-                    .image_vertex
-                    .iter()
-                    .enumerate()
-                    .map(|(v, &w)| (v as u32, w))
-                    .collect();
-                diffsym_reporter::fit_reflection_plane(&mesh.positions, &pairs)
-            })
+            .then(|| diffsym_reporter::fit_reflection_plane(&mesh.positions, &pairs))
             .transpose()
             .map_err(|e| e.to_string())?
             .map(|p| PlaneSummary {
                 normal: p.normal,
                 offset: p.offset,
                 rms_mirror_distance: p.rms_mirror_distance,
+                angle_to_truth_degrees: truth.and_then(|truth| {
+                    diffsym_reporter::angle_to_true_plane(&mesh.positions, &pairs, truth)
+                        .inspect_err(|e| {
+                            tracing::warn!(symmetry = *id, error = %e, "no plane angle to the ground truth")
+                        })
+                        .ok()
+                }),
             });
         refined.push(RefinedAnalysis {
             id: *id,
@@ -919,6 +1020,7 @@ fn analyse(
                 iterations: map.samples.iterations,
                 seconds: map.samples.seconds,
                 extension_seconds: map.extension_seconds,
+                polish_seconds: map.polish_seconds,
                 involution: map.involution,
                 global_asymmetry: asymmetry.global,
                 worst_vertex: mesh.vertex_to_input[asymmetry.worst_vertex as usize],
@@ -964,32 +1066,57 @@ fn analyse(
             .map_err(|e| e.to_string())?,
         );
     }
-    let symmetry_space = if let Some(space) = space.filter(|s| s.maps.len() >= 3) {
-        let mds =
-            diffsym_reporter::classical_mds(space.matrix().as_ref()).map_err(|e| e.to_string())?;
+    let mut symmetry_space = Vec::new();
+    let mut panels = Vec::new();
+    for (params, space) in spaces {
+        // Classical MDS needs two maps; a space of the identity alone is one dot.
+        let (points, captured) = if space.maps.len() >= 2 {
+            let mds = diffsym_reporter::classical_mds(space.matrix().as_ref())
+                .map_err(|e| e.to_string())?;
+            (mds.coordinates, Some(mds.captured))
+        } else {
+            (vec![[0.0, 0.0]; space.maps.len()], None)
+        };
         let distortions: Vec<f64> = space.maps.iter().map(|m| m.max_distortion).collect();
-        let title = format!("ε = {:.2}, {} maps", space.epsilon, space.maps.len());
-        let name = PathBuf::from("symmetry-space.png");
-        diffsym_reporter::plots::write_symmetry_space_png(
-            &dir.join(&name),
-            &[diffsym_reporter::plots::SymmetrySpacePanel {
-                title: &title,
-                points: &mds.coordinates,
-                distortions: &distortions,
-            }],
-            SPACE_PANEL,
-        )
-        .map_err(|e| e.to_string())?;
-        files.push(name);
-        Some(SpaceSummary {
-            maps: space.maps.len(),
+        let count = space.maps.len();
+        let doubled = if space.epsilon == params.epsilon {
+            String::new()
+        } else {
+            format!(" (from {})", params.epsilon)
+        };
+        let cap = if count >= params.max_maps {
+            " (cap)"
+        } else {
+            ""
+        };
+        let title = format!("ε = {}{doubled}, {count} maps{cap}", space.epsilon);
+        panels.push((title, points, distortions));
+        symmetry_space.push(SpaceSummary {
+            requested_epsilon: params.epsilon,
             epsilon: space.epsilon,
+            maps: count,
+            max_maps: params.max_maps,
             local_minima: space.maps.iter().filter(|m| m.local_minimum).count(),
-            mds_captured: mds.captured,
-        })
-    } else {
-        None
-    };
+            budget_hit: space.stats.budget_hit.map(|b| format!("{b:?}")),
+            mds_captured: captured,
+        });
+    }
+    if !panels.is_empty() {
+        let name = PathBuf::from("symmetry-space.png");
+        let panels: Vec<diffsym_reporter::plots::SymmetrySpacePanel<'_>> = panels
+            .iter()
+            .map(
+                |(title, points, distortions)| diffsym_reporter::plots::SymmetrySpacePanel {
+                    title,
+                    points,
+                    distortions,
+                },
+            )
+            .collect();
+        diffsym_reporter::plots::write_symmetry_space_png(&dir.join(&name), &panels, SPACE_PANEL)
+            .map_err(|e| e.to_string())?;
+        files.push(name);
+    }
     Ok(Analysis {
         refined,
         files,
@@ -1041,7 +1168,7 @@ pub fn write_run_report(
                         rms_mirror_distance: p.rms_mirror_distance,
                         pairs: summary.report.vertices,
                     }),
-                    plane_error_degrees: None,
+                    plane_error_degrees: s.plane.as_ref().and_then(|p| p.angle_to_truth_degrees),
                     picture: picture(s.id),
                 })
                 .collect();
@@ -1053,6 +1180,11 @@ pub fn write_run_report(
                 label: f.display().to_string(),
                 href: href(&m.id, f),
             }));
+            let space = PathBuf::from("symmetry-space.png");
+            let space_picture = summary.files.contains(&space).then(|| Link {
+                label: format!("{}: {}", m.id, space_caption(&summary.symmetry_space)),
+                href: href(&m.id, &space),
+            });
             MeshReport {
                 id: m.id.clone(),
                 vertices: summary.vertices,
@@ -1070,6 +1202,7 @@ pub fn write_run_report(
                     .find(|s| s.refined)
                     .and_then(|s| picture(s.id)),
                 files,
+                space_picture,
                 failure,
             }
         })
@@ -1096,6 +1229,25 @@ pub fn write_run_report(
         }],
     };
     diffsym_reporter::html::write_report_html(out, &report)
+}
+
+/// The caption of a mesh's symmetry-space picture: per panel, its ε and map count.
+fn space_caption(spaces: &[SpaceSummary]) -> String {
+    let panels: Vec<String> = spaces
+        .iter()
+        .map(|s| {
+            let budget = s
+                .budget_hit
+                .as_ref()
+                .map_or(String::new(), |b| format!(" ({b} budget hit)"));
+            let cap = if s.maps >= s.max_maps { " (cap)" } else { "" };
+            format!("ε {}: {} maps{cap}{budget}", s.epsilon, s.maps)
+        })
+        .collect();
+    format!(
+        "symmetry space (sec. 3.3, MDS of eq. 9, colour: distortion): {}",
+        panels.join("; ")
+    )
 }
 
 /// Writes the run table `<out>/run.arrow` (Arrow IPC, one row per mesh) atomically.

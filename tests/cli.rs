@@ -1,4 +1,5 @@
-//! The `diffsym` binary end to end: inspect, eigen (with operator export), demo.
+//! The `diffsym` binary end to end: inspect, eigen (with operator export), demo, and the
+//! checks of run's flags.
 
 use std::process::Command;
 
@@ -148,5 +149,34 @@ fn inspect_reports_and_a_bad_path_fails_cleanly() {
     assert!(
         stdout.contains("ogre.obj"),
         "the good file is still reported"
+    );
+}
+
+#[test]
+fn run_refuses_a_space_epsilon_that_is_not_positive_before_reading_any_mesh() {
+    let out = tempfile::tempdir().unwrap();
+    for bad in ["0", "0.1,nan", "0.2,x"] {
+        let output = diffsym()
+            .args([
+                "run",
+                "/nonexistent/mesh.off",
+                "--space-epsilon",
+                bad,
+                "--out",
+            ])
+            .arg(out.path())
+            .output()
+            .unwrap();
+        assert!(!output.status.success(), "{bad} accepted");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            stderr.contains("--space-epsilon") && stderr.contains("not a positive number"),
+            "{bad}: {stderr}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_dir(out.path()).unwrap().count(),
+        0,
+        "nothing written"
     );
 }

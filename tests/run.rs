@@ -1,6 +1,6 @@
 //! `diffsym run` end to end on real collections: bad files are reported and the rest go on,
 //! reruns are served from earlier results, and a killed run restarts without duplicates or
-//! partial files.
+//! partial files; the reporter's ε sweep and reflection planes against ground truth.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -298,6 +298,8 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     let output = diffsym()
         .args(["run", "--no-cache", "--out"])
         .arg(out.path())
+        .arg("--data")
+        .arg(&data)
         .arg(data.join("shrec16/kid00.off"))
         .output()
         .unwrap();
@@ -357,13 +359,27 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     ] {
         assert!(dir.join(file).exists(), "{file}");
     }
-    let space = &summary["symmetry_space"];
-    assert!(space["maps"].as_u64().unwrap() >= 150, "{space}");
+    // By default one symmetry space, at ε 0.3 doubled until 150 maps fit.
+    let spaces = summary["symmetry_space"].as_array().unwrap();
+    assert_eq!(spaces.len(), 1, "{spaces:?}");
+    assert_eq!(spaces[0]["requested_epsilon"], 0.3);
+    assert!(spaces[0]["maps"].as_u64().unwrap() >= 150, "{spaces:?}");
+    // The data folder holds kid00's ground truth: the plane is measured against it.
+    assert!(
+        summary["ground_truth"]
+            .as_str()
+            .unwrap()
+            .ends_with("shrec16/kid00_sym.txt"),
+        "{}",
+        summary["ground_truth"]
+    );
+    assert!(refined[0]["plane"]["angle_to_truth_degrees"].is_f64());
     let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
     assert!(
         page.contains("kid00.off/symmetry-1.png"),
         "report links the picture"
     );
+    assert!(page.contains("kid00.off/symmetry-space.png"));
     // diffsym eval scores the dense map against the ground truth: the null pose's reflection
     // is found (measured d_C 0.006 on 1,000 vertices; the identity scores ~0.3).
     let eval = diffsym()
@@ -380,4 +396,135 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
     let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
     assert!(d_c < 0.02, "d_C {d_c}: {scored}");
+}
+
+/// Writes the built-in demo figure (subdivision `level`: 4 gives 2,562 vertices) as OFF.
+fn write_demo_figure(path: &Path, level: u32) {
+    use std::fmt::Write as _;
+    let ((positions, triangles), _) = diffsym_loader::procedural::demo_figure(level);
+    let mut text = format!("OFF\n{} {} 0\n", positions.len(), triangles.len());
+    for p in &positions {
+        let _ = writeln!(text, "{:e} {:e} {:e}", p[0], p[1], p[2]);
+    }
+    for t in &triangles {
+        let _ = writeln!(text, "3 {} {} {}", t[0], t[1], t[2]);
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+/// Width and height of a PNG, from its IHDR chunk.
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG", "{} is a PNG", path.display());
+    let word = |at: usize| u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap());
+    (word(16), word(20))
+}
+
+#[test]
+fn an_epsilon_sweep_draws_a_panel_per_epsilon_and_records_each_map_count() {
+    let input = tempfile::tempdir().unwrap();
+    let mesh = input.path().join("figure.off");
+    write_demo_figure(&mesh, 4);
+    let out = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .args(["run", "--no-cache", "-k", "30", "--refine", "1"])
+        .args(["--space-epsilon", "0.01,0.02,0.05", "--out"])
+        .arg(out.path())
+        .arg(&mesh)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let dir = out.path().join("figure.off");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let spaces = summary["symmetry_space"].as_array().unwrap();
+    let requested: Vec<f64> = spaces
+        .iter()
+        .map(|s| s["requested_epsilon"].as_f64().unwrap())
+        .collect();
+    assert_eq!(requested, [0.01, 0.02, 0.05], "in the order given");
+    for space in spaces {
+        assert_eq!(
+            space["epsilon"], space["requested_epsilon"],
+            "an explicit ε is not doubled: {space}"
+        );
+    }
+    // Fig. 6: as ε grows, more maps are admissible (measured: 7, 31 and 400, the cap).
+    let maps: Vec<u64> = spaces.iter().map(|s| s["maps"].as_u64().unwrap()).collect();
+    assert!(maps.windows(2).all(|w| w[0] <= w[1]), "{maps:?}");
+    assert!(maps[0] < maps[2], "{maps:?}");
+    // One picture, three panels of 480 pixels side by side.
+    let picture = dir.join("symmetry-space.png");
+    assert_eq!(png_size(&picture).0, 3 * 480);
+    let files: Vec<&str> = summary["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        files.iter().filter(|f| **f == "symmetry-space.png").count(),
+        1
+    );
+    // report.html shows it, captioned with each ε's count.
+    let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
+    assert!(
+        page.contains("<img class=\"space\" src=\"figure.off/symmetry-space.png\""),
+        "{page}"
+    );
+    assert!(
+        page.contains(&format!("ε 0.01: {} maps", maps[0])),
+        "{page}"
+    );
+    assert!(page.contains(&format!("ε 0.02: {} maps", maps[1])));
+    // No ground truth exists for this mesh: none is guessed.
+    assert!(summary["ground_truth"].is_null());
+    let reflection = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["refined"] == true)
+        .unwrap();
+    assert!(reflection["plane"].is_object(), "{reflection}");
+    assert!(reflection["plane"]["angle_to_truth_degrees"].is_null());
+}
+
+#[test]
+fn a_tosca_null_poses_reflection_plane_is_within_5_degrees_of_the_truths() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .args(["run", "--no-cache", "-k", "50", "--refine", "1", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(out.path())
+        .arg(data.join("tosca/cat0.off"))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("cat0.off/summary.json")).unwrap())
+            .unwrap();
+    // cat0..cat3 share tosca/cat.sym, found by the mesh's name in the data folder (the run's
+    // mesh id, `cat0.off`, would not find it).
+    assert_eq!(
+        summary["ground_truth"].as_str().map(PathBuf::from),
+        Some(data.join("tosca/cat.sym"))
+    );
+    let best = &summary["symmetries"][1];
+    assert_eq!(best["kind"], "reflection");
+    // The plane of the dense map's pairs against the plane of the same vertices paired by
+    // the truth (measured at k = 50: 0.05° to 0.27° as GMDS changed).
+    let angle = best["plane"]["angle_to_truth_degrees"].as_f64().unwrap();
+    assert!((0.0..5.0).contains(&angle), "{angle}°");
+    let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
+    assert!(page.contains(&format!("<td>{angle:.2}°</td>")), "{page}");
 }

@@ -18,6 +18,10 @@
 
 use std::time::Instant;
 
+pub mod spectral;
+
+pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
+
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -135,6 +139,15 @@ impl Surface {
                 let t = self.triangles[face as usize];
                 [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]]
             })
+    }
+
+    /// The triangles that have `v` as a corner.
+    pub fn fan(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
+        self.fans
+            .get(v as usize)
+            .into_iter()
+            .flatten()
+            .map(|&(face, _)| face)
     }
 
     /// A vertex as a surface point (weight 1 at its corner of some triangle).
@@ -891,12 +904,19 @@ pub struct DenseMap {
     pub involution: f64,
     /// Seconds spent extending the map to the vertices.
     pub extension_seconds: f64,
+    /// Seconds of the spectral polish of the vertex map ([`spectral_polish`]).
+    pub polish_seconds: f64,
 }
 
-/// Refines the sample images `initial` ([`refine`]) and extends the result to every vertex
-/// ([`extend_to_vertices`]).
+/// Refines the sample images `initial` ([`refine`]), extends the result to every vertex
+/// ([`extend_to_vertices`]) and polishes that vertex map on the eigenbasis `eigenvectors`
+/// (n × k, A-orthonormal: [`spectral_polish`]).
+// Every argument is a different piece of one mesh's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
 pub fn dense_map(
     embedding: &DiffusionEmbedding,
+    eigenvectors: MatRef<'_, f64>,
     positions: &[[f64; 3]],
     surface: &Surface,
     sources: &[u32],
@@ -904,16 +924,29 @@ pub fn dense_map(
     params: &GmdsParams,
     par: Par,
 ) -> Result<DenseMap, GmdsError> {
-    let samples = refine(embedding, surface, sources, initial, params, par)?;
+    let first = refine(embedding, surface, sources, initial, params, par)?;
     let clock = Instant::now();
-    let vertices =
-        extend_to_vertices(embedding, positions, surface, sources, &samples.images, par)?;
-    let image_vertex: Vec<u32> = vertices
-        .iter()
-        .map(|p| nearest_vertex(p, &surface.triangles))
-        .collect();
-    let involution = involution_fraction(surface, &image_vertex);
+    let extend = |images: &[SurfacePoint]| -> Result<Vec<u32>, GmdsError> {
+        Ok(
+            extend_to_vertices(embedding, positions, surface, sources, images, par)?
+                .iter()
+                .map(|p| nearest_vertex(p, &surface.triangles))
+                .collect(),
+        )
+    };
+    let extended = extend(&first.images)?;
     let extension_seconds = clock.elapsed().as_secs_f64();
+    let samples = first;
+    let polished = spectral_polish(
+        eigenvectors,
+        surface,
+        sources,
+        &extended,
+        &SpectralParams::default(),
+        par,
+    )?;
+    let (vertices, image_vertex) = (polished.vertices, polished.image_vertex);
+    let involution = involution_fraction(surface, &image_vertex);
     tracing::debug!(
         vertices = vertices.len(),
         involution,
@@ -926,6 +959,7 @@ pub fn dense_map(
         image_vertex,
         involution,
         extension_seconds,
+        polish_seconds: polished.seconds,
     })
 }
 

@@ -17,6 +17,7 @@ struct Setup {
     mirror: Vec<u32>,
     surface: Surface,
     embedding: DiffusionEmbedding,
+    eigenvectors: faer::Mat<f64>,
     sources: Vec<u32>,
     coarse_images: Vec<SurfacePoint>,
     area: f64,
@@ -65,6 +66,7 @@ fn setup() -> Setup {
         mirror,
         surface,
         embedding,
+        eigenvectors: basis.vectors.clone(),
         sources,
         coarse_images,
         area: operators.input_area,
@@ -240,4 +242,98 @@ fn the_refined_map_extends_to_every_vertex_near_the_true_mirror() {
     assert!(error < 0.001, "{error}");
     assert!(exact > 0.99, "{exact}");
     assert!(involution > 0.99, "{involution}");
+}
+
+#[test]
+fn the_spectral_polish_pulls_a_half_wrong_map_back_to_the_mirror() {
+    let s = setup();
+    let n = s.positions.len();
+    // The exact mirror, except that every tenth vertex is sent to itself.
+    let damaged: Vec<u32> = (0..n as u32)
+        .map(|v| if v % 10 == 0 { v } else { s.mirror[v as usize] })
+        .collect();
+    let polished = diffsym_gmds::spectral_polish(
+        s.eigenvectors.as_ref(),
+        &s.surface,
+        &s.sources,
+        &damaged,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    assert_eq!(polished.vertices.len(), n);
+    on_surface(&s, &polished.vertices);
+    let exact = |map: &[u32]| {
+        map.iter()
+            .enumerate()
+            .filter(|&(v, &w)| s.mirror[v] == w)
+            .count() as f64
+            / n as f64
+    };
+    let vertices: Vec<u32> = (0..n as u32).collect();
+    let error = point_error(&s, &vertices, &polished.vertices);
+    eprintln!(
+        "polish: exact {:.3} -> {:.3}, mirror error {error:.4} sqrt(area), {} rounds, {:.2} s",
+        exact(&damaged),
+        exact(&polished.image_vertex),
+        polished.rounds,
+        polished.seconds
+    );
+    // Measured: 0.900 -> 1.000 exact, error 0.0000 √area.
+    assert!(exact(&polished.image_vertex) > 0.99);
+    assert!(error < 0.001, "{error}");
+    // The mirror itself is a fixed point.
+    let again = diffsym_gmds::spectral_polish(
+        s.eigenvectors.as_ref(),
+        &s.surface,
+        &s.sources,
+        &s.mirror,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    assert!(exact(&again.image_vertex) > 0.99);
+}
+
+#[test]
+fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
+    let s = setup();
+    let n = s.positions.len();
+    let identity: Vec<u32> = (0..n as u32).collect();
+    let short = &identity[..n - 1];
+    assert!(
+        diffsym_gmds::spectral_polish(
+            s.eigenvectors.as_ref(),
+            &s.surface,
+            &s.sources,
+            short,
+            &Default::default(),
+            Par::Seq
+        )
+        .is_err()
+    );
+    let outside = vec![n as u32; n];
+    assert!(
+        diffsym_gmds::spectral_polish(
+            s.eigenvectors.as_ref(),
+            &s.surface,
+            &s.sources,
+            &outside,
+            &Default::default(),
+            Par::Seq
+        )
+        .is_err()
+    );
+    // Fewer samples than eigenfunctions cannot fit a functional map.
+    assert!(
+        diffsym_gmds::spectral_polish(
+            s.eigenvectors.as_ref(),
+            &s.surface,
+            &s.sources[..10],
+            &identity,
+            &Default::default(),
+            Par::Seq
+        )
+        .is_err()
+    );
 }

@@ -1,8 +1,8 @@
 //! The run's `report.html`: one static page that opens from disk (no server, no network, no
 //! script): a table of meshes with their symmetries, distortions, timings, thumbnails and
-//! links to their files, and the per-stage metrics table. Links and images are relative to
-//! the report's folder; a link whose file is missing is left out (with a warning), so the
-//! page never points at nothing.
+//! links to their files, each mesh's symmetry-space picture, and the per-stage metrics
+//! table. Links and images are relative to the report's folder; a link whose file is missing
+//! is left out (with a warning), so the page never points at nothing.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -56,6 +56,9 @@ pub struct MeshReport {
     pub thumbnail: Option<String>,
     /// The mesh's files: PLY, PNG, JSON, Arrow.
     pub files: Vec<Link>,
+    /// The symmetry-space picture (sec. 3.3: fig. 5, or an ε sweep as in fig. 6), shown in
+    /// the page's symmetry-space section with its label as caption.
+    pub space_picture: Option<Link>,
     /// Why the mesh failed, if it did (stage and message).
     pub failure: Option<String>,
 }
@@ -132,7 +135,28 @@ pub fn report_html(report: &RunReport, exists: impl Fn(&str) -> bool) -> String 
     for mesh in &report.meshes {
         mesh_row(&mut page, mesh, &exists);
     }
-    page.push_str("</table>\n<h2>Stage metrics</h2>\n<table id=\"stages\">\n<tr>");
+    page.push_str("</table>\n");
+    let spaces: Vec<(&str, &Link)> = report
+        .meshes
+        .iter()
+        .filter_map(|m| Some((m.id.as_str(), m.space_picture.as_ref()?)))
+        .filter(|(_, link)| exists(&link.href))
+        .collect();
+    if !spaces.is_empty() {
+        page.push_str("<h2>Symmetry space</h2>\n");
+        for (id, link) in spaces {
+            let href = escape(&link.href);
+            let _ = writeln!(
+                page,
+                "<figure id=\"space-{}\"><a href=\"{href}\"><img class=\"space\" src=\"{href}\" alt=\"symmetry space of {}\"></a>\
+                 <figcaption>{}</figcaption></figure>",
+                escape(id),
+                escape(id),
+                escape(&link.label)
+            );
+        }
+    }
+    page.push_str("<h2>Stage metrics</h2>\n<table id=\"stages\">\n<tr>");
     for column in &report.stage_metrics.columns {
         let _ = write!(page, "<th>{}</th>", escape(column));
     }
@@ -251,6 +275,7 @@ table{border-collapse:collapse;margin-bottom:1.5em}\
 th,td{border:1px solid #bbb;padding:4px 8px;vertical-align:top;text-align:left}\
 th{background:#eee}table.symmetries td,table.symmetries th{border-color:#ddd;font-size:90%}\
 img.thumb{max-width:240px;max-height:140px}img.plot{max-width:45%;margin:0 1em 1em 0}\
+img.space{max-width:100%;max-height:420px}figure{margin:0 0 1.5em 0}\
 .failed{color:#b00}td.id{font-family:monospace}";
 
 #[cfg(test)]
@@ -286,5 +311,45 @@ mod tests {
         assert!(page.contains("<a href=\"cat0/here.ply\">here</a>"));
         assert!(!page.contains("gone"));
         assert!(page.contains("<tr id=\"mesh-cat0\">"));
+        assert!(
+            !page.contains("Symmetry space"),
+            "no section without a picture"
+        );
+    }
+
+    #[test]
+    fn the_symmetry_space_picture_is_shown_with_its_caption() {
+        let space = Link {
+            label: "ε 0.10: 12 maps; ε 0.30: 400 maps".into(),
+            href: "cat0/symmetry-space.png".into(),
+        };
+        let report = RunReport {
+            meshes: vec![
+                MeshReport {
+                    id: "cat0".into(),
+                    space_picture: Some(space.clone()),
+                    ..Default::default()
+                },
+                MeshReport {
+                    id: "cat1".into(),
+                    space_picture: Some(Link {
+                        href: "cat1/symmetry-space.png".into(),
+                        ..space
+                    }),
+                    ..Default::default()
+                },
+            ],
+            ..Default::default()
+        };
+        let page = report_html(&report, |href| href.starts_with("cat0/"));
+        assert!(page.contains("<h2>Symmetry space</h2>"));
+        assert!(page.contains(
+            "<figure id=\"space-cat0\"><a href=\"cat0/symmetry-space.png\"><img class=\"space\" src=\"cat0/symmetry-space.png\""
+        ));
+        assert!(page.contains("<figcaption>ε 0.10: 12 maps; ε 0.30: 400 maps</figcaption>"));
+        assert!(
+            !page.contains("cat1/symmetry-space.png"),
+            "a missing picture is left out"
+        );
     }
 }

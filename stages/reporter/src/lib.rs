@@ -11,7 +11,8 @@
 //! * [`asymmetry`]: local asymmetry per vertex (eq. 8) of a dense map against the dense
 //!   samples, and the global asymmetry, its maximum (the distortion of eq. 6).
 //! * [`plane`]: the extrinsic reflection plane fitted by PCA to the midpoints of matched
-//!   pairs (fig. 4), the pairs' RMS distance from mirror images, angles between planes.
+//!   pairs (fig. 4), the pairs' RMS distance from mirror images, angles between planes and
+//!   to the plane of the ground truth's pairs.
 //! * [`mds`]: classical multidimensional scaling of a distance matrix into R² (sec. 3.3,
 //!   the symmetry space of fig. 5-6).
 //! * [`colour`]: vertex colours: the asymmetry heat map and a colour function invariant
@@ -40,7 +41,7 @@ mod font;
 
 pub use asymmetry::{LocalAsymmetry, MapImages, local_asymmetry, sample_diameter};
 pub use mds::{MdsEmbedding, classical_mds};
-pub use plane::{ReflectionPlane, fit_reflection_plane, plane_angle_degrees};
+pub use plane::{ReflectionPlane, angle_to_true_plane, fit_reflection_plane, plane_angle_degrees};
 
 use std::path::PathBuf;
 

@@ -2,7 +2,7 @@
 //! mirror-symmetric shape have their midpoints on the mirror, so the plane through the
 //! midpoints' centroid whose normal is their direction of least variance (PCA) is the
 //! mirror; the pairs' distance from exact mirror images under it says how extrinsic the
-//! symmetry is.
+//! symmetry is; against ground truth, the angle to the plane of the true pairs.
 
 use faer::{Mat, Side};
 
@@ -115,6 +115,35 @@ pub fn plane_angle_degrees(a: &ReflectionPlane, b: &ReflectionPlane) -> f64 {
         .to_degrees()
 }
 
+/// The angle in degrees between the plane fitted to `pairs` (source, image) and the plane
+/// fitted to the same sources mapped by `truth` (`truth[v]`: the true partner of vertex v,
+/// one entry per position): a predicted mirror against the true one (fig. 4). Sources the
+/// truth gives no partner are left out of both fits, so both see the same points.
+pub fn angle_to_true_plane(
+    positions: &[[f64; 3]],
+    pairs: &[(u32, u32)],
+    truth: &[Option<u32>],
+) -> Result<f64, ReportError> {
+    if truth.len() != positions.len() {
+        return Err(ReportError::BadInput(format!(
+            "ground truth for {} vertices, {} positions",
+            truth.len(),
+            positions.len()
+        )));
+    }
+    let mut predicted = Vec::with_capacity(pairs.len());
+    let mut true_pairs = Vec::with_capacity(pairs.len());
+    for &(source, image) in pairs {
+        if let Some(&Some(partner)) = truth.get(source as usize) {
+            predicted.push((source, image));
+            true_pairs.push((source, partner));
+        }
+    }
+    let predicted = fit_reflection_plane(positions, &predicted)?;
+    let true_plane = fit_reflection_plane(positions, &true_pairs)?;
+    Ok(plane_angle_degrees(&predicted, &true_plane))
+}
+
 /// a × b.
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [
@@ -219,6 +248,46 @@ mod tests {
         };
         assert!((plane_angle_degrees(&a, &b) - 90.0).abs() < 1e-12);
         assert!(plane_angle_degrees(&a, &a) < 1e-6);
+    }
+
+    #[test]
+    fn a_tilted_prediction_is_measured_against_the_truths_plane_on_the_same_sources() {
+        let (positions, truth_pairs) = mirrored([1.0, 0.0, 0.0], 0.5);
+        let n = positions.len();
+        let mut truth = vec![None; n];
+        for &(a, b) in &truth_pairs {
+            truth[a as usize] = Some(b);
+        }
+        // Exact mirrors under the truth's own plane: 0°.
+        assert!(angle_to_true_plane(&positions, &truth_pairs, &truth).unwrap() < 1e-9);
+        // A prediction that is a reflection in a plane tilted by 3° about z: the angle
+        // measured is that tilt (the truth's plane is x = 0.5 on the same sources).
+        let tilt = 3.0f64.to_radians();
+        let tilted = ReflectionPlane {
+            normal: [tilt.cos(), tilt.sin(), 0.0],
+            offset: 0.5,
+            rms_mirror_distance: 0.0,
+            pairs: 0,
+        };
+        let mut extended = positions.clone();
+        let mut predicted = Vec::new();
+        for (v, &p) in positions.iter().enumerate() {
+            extended.push(tilted.mirror(p));
+            predicted.push((v as u32, (n + v) as u32));
+        }
+        truth.resize(extended.len(), None);
+        let angle = angle_to_true_plane(&extended, &predicted, &truth).unwrap();
+        assert!((angle - 3.0).abs() < 1e-6, "{angle}°");
+        // Without partners there is nothing to fit; a truth of the wrong length is refused.
+        let none = vec![None; extended.len()];
+        assert!(matches!(
+            angle_to_true_plane(&extended, &predicted, &none),
+            Err(ReportError::Degenerate(_))
+        ));
+        assert!(matches!(
+            angle_to_true_plane(&extended, &predicted, &truth[..n]),
+            Err(ReportError::BadInput(_))
+        ));
     }
 
     #[test]

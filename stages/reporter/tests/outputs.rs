@@ -159,7 +159,7 @@ fn write_run(d: &Demo, root: &Path) -> PathBuf {
     .unwrap();
     write_png(&mesh_dir.join("symmetry-1.png"), &picture).unwrap();
     // A symmetry space of maps on a ring with one low-distortion pair: MDS of their chord
-    // distances.
+    // distances; a second panel of a sweep holds the cheaper half of the maps.
     let angles: Vec<f64> = (0..40)
         .map(|i| i as f64 * std::f64::consts::TAU / 40.0)
         .collect();
@@ -168,13 +168,23 @@ fn write_run(d: &Demo, root: &Path) -> PathBuf {
     });
     let space = classical_mds(distances.as_ref()).unwrap();
     let distortion: Vec<f64> = angles.iter().map(|a| 0.5 + 0.5 * (2.0 * a).cos()).collect();
+    let cheaper: Vec<usize> = (0..40).filter(|&i| distortion[i] <= 0.5).collect();
+    let cheaper_points: Vec<[f64; 2]> = cheaper.iter().map(|&i| space.coordinates[i]).collect();
+    let cheaper_distortions: Vec<f64> = cheaper.iter().map(|&i| distortion[i]).collect();
     write_symmetry_space_png(
-        &root.join("symmetry-space.png"),
-        &[SymmetrySpacePanel {
-            title: "demo: 40 maps",
-            points: &space.coordinates,
-            distortions: &distortion,
-        }],
+        &mesh_dir.join("symmetry-space.png"),
+        &[
+            SymmetrySpacePanel {
+                title: "ε = 0.50, 20 maps",
+                points: &cheaper_points,
+                distortions: &cheaper_distortions,
+            },
+            SymmetrySpacePanel {
+                title: "ε = 1.00, 40 maps",
+                points: &space.coordinates,
+                distortions: &distortion,
+            },
+        ],
         360,
     )
     .unwrap();
@@ -227,6 +237,10 @@ fn write_run(d: &Demo, root: &Path) -> PathBuf {
                     link("symmetry-1.ply", "demo/symmetry-1.ply"),
                     link("missing.arrow", "demo/missing.arrow"),
                 ],
+                space_picture: Some(link(
+                    "ε 0.50: 20 maps; ε 1.00: 40 maps",
+                    "demo/symmetry-space.png",
+                )),
                 failure: None,
             },
             MeshReport {
@@ -239,10 +253,7 @@ fn write_run(d: &Demo, root: &Path) -> PathBuf {
             columns: vec!["stage".into(), "items".into(), "busy (s)".into()],
             rows: vec![vec!["load".into(), "2".into(), "0.010".into()]],
         },
-        run_files: vec![
-            link("symmetry space", "symmetry-space.png"),
-            link("error curves", "error-curves.png"),
-        ],
+        run_files: vec![link("error curves", "error-curves.png")],
     };
     write_report_html(root, &report).unwrap()
 }
@@ -259,6 +270,11 @@ fn report_links_every_file_it_wrote_and_nothing_else() {
     assert!(page.contains("<td>reflection</td>") || page.contains(">reflection</a>"));
     assert!(page.contains("<td>0.0123</td>"));
     assert!(page.contains("<tr><td>load</td><td>2</td><td>0.010</td></tr>"));
+    assert!(page.contains("<h2>Symmetry space</h2>"));
+    assert!(
+        page.contains("<td>0.50°</td>"),
+        "the plane's angle to the truth"
+    );
     assert!(
         !page.contains("missing.arrow"),
         "a link to a file that does not exist"
@@ -276,8 +292,8 @@ fn report_links_every_file_it_wrote_and_nothing_else() {
         );
         hrefs += 1;
     }
-    // Two PLY links, the symmetry's picture behind its kind, the thumbnail (link + img),
-    // two run files (link + img each).
+    // Two PLY links, the symmetry's picture behind its kind, the thumbnail (link + img), the
+    // symmetry-space sweep (link + img), one run file (link + img).
     assert_eq!(hrefs, 9, "{page}");
     assert!(!page.contains("http://") && !page.contains("https://") && !page.contains("<script"));
 }

@@ -43,6 +43,18 @@ impl Default for SpaceParams {
     }
 }
 
+impl SpaceParams {
+    /// The space at exactly `epsilon` (never doubled), as each panel of an ε sweep (fig. 6)
+    /// needs: a small ε then shows its few maps instead of borrowing a larger ε's.
+    pub fn exactly(epsilon: f64) -> Self {
+        Self {
+            epsilon,
+            epsilon_doublings: 0,
+            ..Self::default()
+        }
+    }
+}
+
 /// One sampled map of the representatives.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpaceMap {
@@ -295,5 +307,46 @@ mod tests {
         let matrix = space.matrix();
         assert_eq!(matrix.nrows(), m);
         assert_eq!(matrix[(1, 0)], space.distance(1, 0));
+    }
+
+    #[test]
+    fn an_exact_epsilon_is_never_doubled_and_a_larger_one_holds_more_maps() {
+        let (positions, triangles, _, operators, basis) = crate::tests::demo();
+        let params = CoarseParams {
+            sampling: SamplingParams {
+                dense: 400,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let coarse = coarse_symmetries(
+            &positions,
+            &triangles,
+            &operators,
+            &basis,
+            &params,
+            Par::Seq,
+        )
+        .unwrap();
+        let counts: Vec<usize> = [0.05, 0.1, 0.3]
+            .into_iter()
+            .map(|epsilon| {
+                let space = symmetry_space(
+                    &coarse.distances,
+                    &coarse.sampling,
+                    &coarse.candidates,
+                    &params.search,
+                    &SpaceParams::exactly(epsilon),
+                );
+                assert_eq!(space.epsilon, epsilon, "not doubled");
+                assert!(space.maps.iter().all(|s| s.distortion <= epsilon + 1e-12));
+                space.maps.len()
+            })
+            .collect();
+        // Every map under a smaller ε is admissible under a larger one (fig. 6: more maps
+        // appear as ε grows); 0.05 holds fewer than the 150 the default would double for.
+        assert!(counts.windows(2).all(|w| w[0] <= w[1]), "{counts:?}");
+        assert!(counts[0] < counts[2], "{counts:?}");
+        assert!(counts[0] < SpaceParams::default().min_maps, "{counts:?}");
     }
 }

@@ -36,6 +36,12 @@ pub struct Outcome {
     pub involution: f64,
     /// Seconds to extend the map to every vertex.
     pub extension_seconds: f64,
+    /// d_C over the same vertices after the spectral polish.
+    pub d_c_polished: f64,
+    /// Fraction of them within 0.05·√area after the polish.
+    pub within_polished: f64,
+    /// Seconds of the polish.
+    pub polish_seconds: f64,
 }
 
 /// Vertices scored for the extended map: an even stride of about this many.
@@ -86,6 +92,15 @@ pub fn evaluate(
         .iter()
         .map(|p| nearest_vertex(p, &mesh.triangles))
         .collect();
+    let polished = diffsym_gmds::spectral_polish(
+        basis.vectors.as_ref(),
+        &surface,
+        &sources,
+        &image_vertex,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap();
     let involution = involution_fraction(&surface, &image_vertex);
     let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name))
         .unwrap()
@@ -130,15 +145,19 @@ pub fn evaluate(
             .filter_map(|&v| partner[v as usize])
             .collect::<Vec<_>>(),
     );
-    let vertex_errors: Vec<f64> = scored
-        .iter()
-        .zip(&vertex_rows)
-        .map(|(&v, row)| row[image_vertex[v as usize] as usize])
-        .collect();
-    let d_c_vertices =
-        vertex_errors.iter().sum::<f64>() / vertex_errors.len().max(1) as f64 / diameter;
-    let within_vertices = vertex_errors.iter().filter(|&&e| e <= 0.05).count() as f64
-        / vertex_errors.len().max(1) as f64;
+    let vertex_score = |image_vertex: &[u32]| -> (f64, f64) {
+        let errors: Vec<f64> = scored
+            .iter()
+            .zip(&vertex_rows)
+            .map(|(&v, row)| row[image_vertex[v as usize] as usize])
+            .collect();
+        (
+            errors.iter().sum::<f64>() / errors.len().max(1) as f64 / diameter,
+            errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
+        )
+    };
+    let (d_c_vertices, within_vertices) = vertex_score(&image_vertex);
+    let (d_c_polished, within_polished) = vertex_score(&polished.image_vertex);
     let (d_c_before, within_before) = score(&initial);
     let (d_c_after, within_after) = score(&refined.images);
     Some(Outcome {
@@ -157,6 +176,9 @@ pub fn evaluate(
         within_vertices,
         involution,
         extension_seconds,
+        d_c_polished,
+        within_polished,
+        polish_seconds: polished.seconds,
     })
 }
 
@@ -164,7 +186,7 @@ pub fn evaluate(
 #[allow(dead_code)]
 pub fn line(o: &Outcome) -> String {
     format!(
-        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s; all vertices d_C {:.4} within {:.2} involution {:.2} ({:.2} s)",
+        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s; all vertices d_C {:.4} within {:.2} involution {:.2} ({:.2} s); polished d_C {:.4} within {:.2} ({:.2} s)",
         o.name,
         o.kind,
         o.samples,
@@ -179,6 +201,9 @@ pub fn line(o: &Outcome) -> String {
         o.d_c_vertices,
         o.within_vertices,
         o.involution,
-        o.extension_seconds
+        o.extension_seconds,
+        o.d_c_polished,
+        o.within_polished,
+        o.polish_seconds
     )
 }
