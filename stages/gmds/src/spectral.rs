@@ -20,10 +20,10 @@ use faer::{Accum, Mat, MatRef, Par, Side};
 use crate::{GmdsError, Surface};
 
 /// Parameters of the spectral polish; `Default` is the project's measured choice. Measured over
-/// the 26 scored TOSCA and SHREC'16 meshes after GMDS (`diffsym run` + `diffsym eval`): a
-/// first fit on 30 eigenfunctions took the TOSCA median d_C from 0.034 to 0.030 and the kids'
-/// from 0.111 to 0.094; on 10 the cats drifted off (cat2 0.018 → 0.029); on all 100 at once the
-/// gains nearly vanished (0.033, 0.108).
+/// the 26 scored TOSCA and SHREC'16 meshes after GMDS (`diffsym run` + `diffsym eval`, TOSCA /
+/// kids median d_C; 0.034 / 0.111 without the polish): a first fit on 30 eigenfunctions gave
+/// 0.022 / 0.090 with no TOSCA mesh above 0.05; on 20, 0.022 / 0.090 with horse1 and horse2
+/// above 0.05; on 10, 0.022 / 0.079 with four TOSCA meshes above 0.05.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpectralParams {
     /// Eigenfunctions in the first fit (the constant one included).
@@ -190,7 +190,8 @@ pub fn spectral_polish(
 }
 
 /// C (size × size) minimising ‖Φ_S C − Φ_{f(S)}‖ over the samples, by the normal equations
-/// (the sampled eigenfunctions are close to orthogonal, so they are well conditioned).
+/// (the sampled eigenfunctions are close to orthogonal, so they are well conditioned), then
+/// projected onto the orthogonal matrices.
 fn fit(
     source_rows: MatRef<'_, f64>,
     rows: &Rows,
@@ -227,7 +228,23 @@ fn fit(
     let llt = gram
         .llt(Side::Lower)
         .map_err(|e| GmdsError::BadInput(format!("functional map fit failed: {e:?}")))?;
-    Ok(llt.solve(rhs.as_ref()))
+    // A near-isometry's functional map on an A-orthonormal basis is orthogonal: the nearest
+    // orthogonal matrix (U Vᵀ of its SVD) keeps a region the samples got wrong from bending
+    // the fit (measured: TOSCA median d_C 0.030 without, 0.022 with; horse1 0.080 → 0.049).
+    let map = llt.solve(rhs.as_ref());
+    let svd = map
+        .svd()
+        .map_err(|e| GmdsError::BadInput(format!("functional map SVD failed: {e:?}")))?;
+    let mut orthogonal = Mat::<f64>::zeros(size, size);
+    matmul(
+        orthogonal.as_mut(),
+        Accum::Replace,
+        svd.U(),
+        svd.V().transpose(),
+        1.0,
+        par,
+    );
+    Ok(orthogonal)
 }
 
 /// Φ_S[:, :size] C.

@@ -26,7 +26,7 @@ fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
         assert_eq!(o.kind, "reflection", "{name}");
         // Measured on the samples: cat0 0.0209 -> 0.0010, kid00 0.0112 -> 0.0015 (target
         // 0.005); on every vertex (an even stride of 500): cat0 0.0045, kid00 0.0053, within
-        // 0.05·√area 0.97 and 0.95; after the spectral polish cat0 0.0021 and kid00 0.0016,
+        // 0.05·√area 0.97 and 0.95; after the spectral polish cat0 0.0014 and kid00 0.0012,
         // within 0.05·√area 1.00 and 1.00.
         assert!(o.d_c_after < 0.5 * o.d_c_before, "{}", support::line(&o));
         assert!(o.d_c_after <= 0.003, "{}", support::line(&o));
@@ -34,7 +34,7 @@ fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
         assert!(o.stress_after < o.stress_before);
         assert!(o.d_c_vertices <= 0.007, "{}", support::line(&o));
         assert!(o.within_vertices >= 0.93, "{}", support::line(&o));
-        assert!(o.d_c_polished <= 0.003, "{}", support::line(&o));
+        assert!(o.d_c_polished <= 0.0025, "{}", support::line(&o));
         assert!(o.d_c_polished < o.d_c_vertices, "{}", support::line(&o));
         assert!(o.within_polished >= 0.98, "{}", support::line(&o));
     }
