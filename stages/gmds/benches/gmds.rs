@@ -6,7 +6,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
-use diffsym_gmds::{GmdsParams, Surface, extend_to_vertices, refine};
+use diffsym_gmds::{
+    GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, refine,
+    spectral_polish,
+};
 use diffsym_sampler::SamplingParams;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
 use faer::Par;
@@ -77,6 +80,31 @@ fn gmds(c: &mut Criterion) {
                         &surface,
                         &sources,
                         &refined.images,
+                        Par::Seq,
+                    )
+                    .unwrap()
+                })
+            });
+            let extended: Vec<u32> = extend_to_vertices(
+                &embedding,
+                &mesh.positions,
+                &surface,
+                &sources,
+                &refined.images,
+                Par::Seq,
+            )
+            .unwrap()
+            .iter()
+            .map(|p| nearest_vertex(p, &mesh.triangles))
+            .collect();
+            group.bench_function("spectral polish of every vertex, N=1000", |b| {
+                b.iter(|| {
+                    spectral_polish(
+                        basis.vectors.as_ref(),
+                        &surface,
+                        &sources,
+                        &extended,
+                        &SpectralParams::default(),
                         Par::Seq,
                     )
                     .unwrap()
