@@ -211,8 +211,8 @@ mod tests {
     use diffsym_sampler::SamplingParams;
     use faer::Par;
 
-    #[test]
-    fn the_demo_figures_space_holds_the_identity_and_its_mirror_at_a_distance() {
+    /// The coarse chain on the demo figure at 400 dense samples, with its exact mirror map.
+    fn demo_coarse() -> (crate::coarse::Coarse, Vec<u32>) {
         let (positions, triangles, mirror, operators, basis) = crate::tests::demo();
         let params = CoarseParams {
             sampling: SamplingParams {
@@ -230,11 +230,17 @@ mod tests {
             Par::Seq,
         )
         .unwrap();
+        (coarse, mirror)
+    }
+
+    #[test]
+    fn the_demo_figures_space_holds_the_identity_and_its_mirror_at_a_distance() {
+        let (coarse, mirror) = demo_coarse();
         let space = symmetry_space(
             &coarse.distances,
             &coarse.sampling,
             &coarse.candidates,
-            &params.search,
+            &CoarseParams::default().search,
             &SpaceParams::default(),
         );
         let m = space.maps.len();
@@ -311,23 +317,7 @@ mod tests {
 
     #[test]
     fn an_exact_epsilon_is_never_doubled_and_a_larger_one_holds_more_maps() {
-        let (positions, triangles, _, operators, basis) = crate::tests::demo();
-        let params = CoarseParams {
-            sampling: SamplingParams {
-                dense: 400,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let coarse = coarse_symmetries(
-            &positions,
-            &triangles,
-            &operators,
-            &basis,
-            &params,
-            Par::Seq,
-        )
-        .unwrap();
+        let (coarse, _) = demo_coarse();
         let counts: Vec<usize> = [0.05, 0.1, 0.3]
             .into_iter()
             .map(|epsilon| {
@@ -335,7 +325,7 @@ mod tests {
                     &coarse.distances,
                     &coarse.sampling,
                     &coarse.candidates,
-                    &params.search,
+                    &CoarseParams::default().search,
                     &SpaceParams::exactly(epsilon),
                 );
                 assert_eq!(space.epsilon, epsilon, "not doubled");
