@@ -281,11 +281,7 @@ fn paths_on_stdin_are_a_collection_too() {
     std::io::Write::write_all(child.stdin.as_mut().unwrap(), list.as_bytes()).unwrap();
     drop(child.stdin.take());
     let output = child.wait_with_output().unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_succeeded(&output);
     assert!(String::from_utf8_lossy(&output.stdout).contains("2 meshes: 2 done"));
     assert!(out.path().join("bunny.off/summary.json").exists());
     assert!(out.path().join("cow.off/summary.json").exists());
@@ -303,14 +299,9 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
         .arg(data.join("shrec16/kid00.off"))
         .output()
         .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_succeeded(&output);
     let dir = out.path().join("kid00.off");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = read_summary(&dir);
     let vertices = summary["vertices"].as_u64().unwrap() as usize;
     let refined: Vec<&serde_json::Value> = summary["symmetries"]
         .as_array()
@@ -433,14 +424,9 @@ fn an_epsilon_sweep_draws_a_panel_per_epsilon_and_records_each_map_count() {
         .arg(&mesh)
         .output()
         .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_succeeded(&output);
     let dir = out.path().join("figure.off");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = read_summary(&dir);
     let spaces = summary["symmetry_space"].as_array().unwrap();
     let requested: Vec<f64> = spaces
         .iter()
@@ -505,11 +491,7 @@ fn a_tosca_null_poses_reflection_plane_is_within_5_degrees_of_the_truths() {
         .arg(data.join("tosca/cat0.off"))
         .output()
         .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert_succeeded(&output);
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.path().join("cat0.off/summary.json")).unwrap())
             .unwrap();
@@ -527,4 +509,18 @@ fn a_tosca_null_poses_reflection_plane_is_within_5_degrees_of_the_truths() {
     assert!((0.0..5.0).contains(&angle), "{angle}°");
     let page = std::fs::read_to_string(out.path().join("report.html")).unwrap();
     assert!(page.contains(&format!("<td>{angle:.2}°</td>")), "{page}");
+}
+
+/// Fails the test with the command's stderr unless it exited successfully.
+fn assert_succeeded(output: &std::process::Output) {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// The `summary.json` of one mesh's result folder.
+fn read_summary(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
 }
