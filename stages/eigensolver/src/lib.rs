@@ -4,8 +4,9 @@
 //! Method: shift-invert on the symmetric standard form C = A^{1/2} (L − σA)^{-1} A^{1/2}
 //! (A is diagonal, so A^{1/2} is free), whose largest eigenvalues μ = 1/(λ − σ) are the wanted
 //! ones, with a block Krylov-Schur iteration (thick-restarted block Lanczos) and full
-//! re-orthogonalisation. The factorisation is faer's supernodal sparse Cholesky with AMD
-//! ordering, done once; each Krylov step applies it to a block of vectors at once, so both
+//! re-orthogonalisation. The factorisation is faer's sparse Cholesky with AMD ordering (faer
+//! picks simplicial or supernodal by its own heuristic: simplicial on the TOSCA meshes, where
+//! forcing supernodal made the solves 3× slower), done once; each Krylov step applies it to a block of vectors at once, so both
 //! the triangular solves and the orthogonalisation run as matrix-matrix products. Blocks
 //! also find repeated eigenvalues (sphere multiplicities) that a single vector cannot.
 //!
@@ -13,6 +14,7 @@
 //! residual of each pair and the A-orthonormality of the basis are measured explicitly, and a
 //! result that misses the bounds is an error, never a silent partial answer.
 
+use std::ops::Range;
 use std::time::Instant;
 
 use diffsym_laplacian::{Operators, SparseMatrix};
@@ -23,7 +25,6 @@ use faer::reborrow::{IntoConst, Reborrow, ReborrowMut};
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
-use faer::sparse::linalg::matmul::sparse_dense_matmul;
 use faer::{Accum, Conj, Mat, MatMut, MatRef, Par, Side};
 
 /// Parameters of the eigensolve; `Default` gives the project's standard settings.
@@ -145,6 +146,10 @@ pub enum EigenError {
 /// residue that need not be subtracted (see `project_out`).
 const RESIDUE: f64 = 1e-14;
 
+/// Insignificant columns between two significant ones that are subtracted anyway, so that
+/// one run covers both (see `project_out`).
+const RUN_GAP: usize = 4;
+
 /// Problems up to this many vertices are solved densely.
 const DENSE_LIMIT: usize = 600;
 
@@ -176,7 +181,7 @@ pub fn solve(
     let (pairs, mut stats) = if dense {
         let y = dense_standard_form(operators, &sqrt_mass, params.count)?;
         (
-            Pairs::from_standard_form(operators, &sqrt_mass, y, par),
+            Pairs::from_standard_form(operators, &sqrt_mass, y),
             SolveStats {
                 dense: true,
                 ..Default::default()
@@ -244,7 +249,7 @@ fn dense_failure(e: faer::linalg::evd::EvdError) -> EigenError {
     EigenError::DenseFailed(format!("{e:?}"))
 }
 
-/// A sparse Cholesky factor LLᵀ of a symmetric positive definite matrix (faer's supernodal
+/// A sparse Cholesky factor LLᵀ of a symmetric positive definite matrix (faer's sparse
 /// factorisation after AMD ordering), solved against blocks of right-hand sides. The
 /// eigensolver's shift-invert and the heat-method geodesics both factor once and solve often.
 #[derive(Debug)]
@@ -395,9 +400,12 @@ fn krylov_schur(
     let mut work = Mat::<f64>::zeros(n, b);
     let mut tolerance = params.tolerance;
     let mut local_start = 0;
+    // Block step after which to test convergence before the basis is full (see below).
+    let mut next_check = usize::MAX;
     loop {
-        // Expand the basis block by block until the next block would not fit.
-        while size + b <= max_basis {
+        // Expand the basis block by block until the next block would not fit, or a
+        // convergence test is due.
+        while size + b <= max_basis && stats.block_steps < next_check {
             basis.as_mut().subcols_mut(size, b).copy_from(&next);
             // The new block couples to the previous block, or to everything kept at a restart.
             for (r, c) in (0..b).flat_map(|r| (0..size).map(move |c| (r, c))) {
@@ -420,8 +428,8 @@ fn krylov_schur(
             );
             local_start = size - b;
             for (r, c) in (0..size).flat_map(|r| (0..b).map(move |c| (r, c))) {
-                projected[(r, size - b + c)] = h[(r, c)];
-                projected[(size - b + c, r)] = h[(r, c)];
+                projected[(r, size - b + c)] = h[(c, r)];
+                projected[(size - b + c, r)] = h[(c, r)];
             }
             let r = orthonormalize_block(
                 basis.as_ref().subcols(0, size),
@@ -469,7 +477,7 @@ fn krylov_schur(
             // The Ritz residual bounds C's residual, not the original problem's: measure that,
             // and tighten the tolerance (up to 1000×) if it is not yet small enough.
             let check = Instant::now();
-            let pairs = Pairs::from_standard_form(operators, sqrt_mass, y, par);
+            let pairs = Pairs::from_standard_form(operators, sqrt_mass, y);
             stats.check_seconds += check.elapsed().as_secs_f64();
             let worst = pairs.residuals.iter().cloned().fold(0.0, f64::max);
             if worst <= params.max_residual || tolerance < params.tolerance * 1e-3 {
@@ -477,6 +485,22 @@ fn krylov_schur(
             }
             tolerance *= 1e-2;
             tracing::debug!(worst, tolerance, "tightening Ritz tolerance");
+        }
+        // Near the end, pairs converge about one per block step (measured on TOSCA meshes,
+        // b = 4), so waiting for the basis to fill can cost most of a cycle: cat0 has all
+        // 100 pairs one block after its third restart and went on for 12 more. Test again
+        // once the missing pairs could have converged at twice that rate, but not more often
+        // than every size²/n steps: a test is a dense eigensolve, ~5e-10·size³ s, and a step
+        // costs ~1e-9·n·size s in its passes over the basis, so this keeps the tests below
+        // about half of the stepping time (david1, k = 100: every step; k = 300: every 8th).
+        // The schedule depends on sizes only, so reruns stay bit-identical.
+        let check_interval = (2 * (k - converged) / b)
+            .max((size * size).div_ceil(n))
+            .max(1);
+        next_check = stats.block_steps + check_interval;
+        if size + b <= max_basis {
+            stats.restart_seconds += timer.elapsed().as_secs_f64();
+            continue;
         }
         if stats.restarts >= params.max_restarts {
             return Err(EigenError::NotConverged {
@@ -487,16 +511,11 @@ fn krylov_schur(
         }
         // Thick restart: keep the `keep` leading Ritz vectors.
         stats.restarts += 1;
-        let mut kept = Mat::<f64>::zeros(n, keep);
-        matmul(
-            kept.as_mut(),
-            Accum::Replace,
-            basis.as_ref().subcols(0, size),
+        rotate_in_place(
+            basis.as_mut().subcols_mut(0, size),
             ritz.as_ref().subcols(0, keep),
-            1.0,
             par,
         );
-        basis.as_mut().subcols_mut(0, keep).copy_from(&kept);
         projected.fill(0.0);
         for (j, &t) in theta.iter().enumerate().take(keep) {
             projected[(j, j)] = t;
@@ -509,11 +528,49 @@ fn krylov_schur(
     }
 }
 
+/// Rows of the basis rotated at a time by `rotate_in_place` (at k = 100, the band of the basis
+/// and its rotated copy, 512 × 208 and 512 × 154 doubles, fit the second-level cache).
+const ROTATION_BAND: usize = 512;
+
+/// basis[:, :m] ← basis · rotation for a rotation of m ≤ basis.ncols() columns, in place. Each
+/// row of the result depends only on the same row of the input, so a band of rows at a time
+/// goes through a small buffer: no second n × m matrix, and the band's product runs from
+/// cache (measured on 52,565 × 208 → 154: 76 ms, against 89 ms for one product into a
+/// separate matrix and its copy back).
+fn rotate_in_place(mut basis: MatMut<'_, f64>, rotation: MatRef<'_, f64>, par: Par) {
+    let (n, m) = (basis.nrows(), rotation.ncols());
+    let mut band = Mat::<f64>::zeros(ROTATION_BAND.min(n), m);
+    let mut start = 0;
+    while start < n {
+        let rows = ROTATION_BAND.min(n - start);
+        let mut band = band.as_mut().subrows_mut(0, rows);
+        matmul(
+            band.rb_mut(),
+            Accum::Replace,
+            basis.rb().subrows(start, rows),
+            rotation,
+            1.0,
+            par,
+        );
+        basis
+            .rb_mut()
+            .subrows_mut(start, rows)
+            .subcols_mut(0, m)
+            .copy_from(&band);
+        start += rows;
+    }
+}
+
 /// Removes from `block` its components in the span of `basis` and returns the coefficients
-/// basisᵀ · block of the input. The first pass runs over the columns from `local_start` on,
-/// the ones the Krylov recurrence couples the block to; the second over the whole basis
-/// restores orthogonality to machine precision ("twice is enough", at half the cost of two
-/// full passes on a long basis).
+/// blockᵀ · basis of the input (b × size). The first pass runs over the columns from
+/// `local_start` on, the ones the Krylov recurrence couples the block to; the second over the
+/// whole basis restores orthogonality to machine precision ("twice is enough", at half the
+/// cost of two full passes on a long basis).
+///
+/// Coefficients are formed as blockᵀ · basis rather than basisᵀ · block: the product then
+/// streams the column-major basis as it lies, where the other orientation repacks all of it
+/// on every call (measured on 52,565 × 200: 5.7 ms against 11.9 ms, the pass being bound by
+/// memory bandwidth).
 fn project_out(
     basis: MatRef<'_, f64>,
     mut block: MatMut<'_, f64>,
@@ -521,13 +578,14 @@ fn project_out(
     par: Par,
 ) -> Mat<f64> {
     let size = basis.ncols();
+    let width = block.ncols();
     let local = basis.subcols(local_start, size - local_start);
-    let mut local_coefficients = Mat::<f64>::zeros(local.ncols(), block.ncols());
+    let mut local_coefficients = Mat::<f64>::zeros(width, local.ncols());
     matmul(
         local_coefficients.as_mut(),
         Accum::Replace,
-        local.transpose(),
-        block.rb(),
+        block.rb().transpose(),
+        local,
         1.0,
         par,
     );
@@ -535,50 +593,103 @@ fn project_out(
         block.rb_mut(),
         Accum::Add,
         local,
-        local_coefficients.as_ref(),
+        local_coefficients.transpose(),
         -1.0,
         par,
     );
-    let mut total = Mat::<f64>::zeros(size, block.ncols());
+    let mut total = Mat::<f64>::zeros(width, size);
     matmul(
         total.as_mut(),
         Accum::Replace,
-        basis.transpose(),
-        block.rb(),
+        block.rb().transpose(),
+        basis,
         1.0,
         par,
     );
     // After the local pass, the block's components along the rest of the basis are rounding
-    // residue, mostly below 1e-14 of its norm (measured: a handful of ~200 columns above).
-    // Subtract only the columns above that level: the pass reads those columns of the basis
-    // instead of all of it, which halves the memory traffic of a long basis.
-    let norms: Vec<f64> = (0..block.ncols())
-        .map(|c| block.rb().col(c).norm_l2())
-        .collect();
-    let significant: Vec<usize> = (0..size)
-        .filter(|&j| (0..block.ncols()).any(|c| total[(j, c)].abs() > RESIDUE * norms[c]))
-        .collect();
-    if significant.len() * 4 > size {
-        matmul(block.rb_mut(), Accum::Add, basis, total.as_ref(), -1.0, par);
-    } else {
-        for j in 0..size {
-            if significant.binary_search(&j).is_err() {
-                for c in 0..block.ncols() {
-                    total[(j, c)] = 0.0;
-                }
-            }
-        }
-        for &j in &significant {
-            for c in 0..block.ncols() {
-                let (coefficient, q) = (total[(j, c)], basis.col(j));
-                let mut w = block.rb_mut().col_mut(c);
-                w -= faer::Scale(coefficient) * q;
-            }
+    // residue, and about half of the columns lie below 1e-14 of its norm: subtract only the
+    // runs of columns above that level, so that the pass reads those columns of the basis
+    // instead of all of it. Coefficients left out are zeroed, so the returned ones say
+    // exactly what was subtracted.
+    let norms: Vec<f64> = (0..width).map(|c| block.rb().col(c).norm_l2()).collect();
+    let significant = |j: usize| (0..width).any(|c| total[(c, j)].abs() > RESIDUE * norms[c]);
+    let mut runs: Vec<Range<usize>> = Vec::new();
+    for j in (0..size).filter(|&j| significant(j)) {
+        match runs.last_mut() {
+            Some(run) if j <= run.end + RUN_GAP => run.end = j + 1,
+            _ => runs.push(j..j + 1),
         }
     }
-    let mut tail = total.as_mut().subrows_mut(local_start, size - local_start);
+    let mut covered = 0;
+    for run in &runs {
+        total
+            .as_mut()
+            .subcols_mut(covered, run.start - covered)
+            .fill(0.0);
+        covered = run.end;
+    }
+    total
+        .as_mut()
+        .subcols_mut(covered, size - covered)
+        .fill(0.0);
+    subtract_runs(basis, total.as_ref(), &runs, block.rb_mut(), par);
+    let mut tail = total.as_mut().subcols_mut(local_start, size - local_start);
     tail += &local_coefficients;
     total
+}
+
+/// Rows of the basis that `subtract_runs` updates at a time.
+const SUBTRACT_BAND: usize = 2048;
+
+/// Most columns of a run that `subtract_runs` takes per product.
+const SUBTRACT_COLUMNS: usize = 8;
+
+/// block ← block − basis[:, run] · coefficients[:, run]ᵀ over every run. On one thread the
+/// update goes by bands of rows, so the band of `block` stays in cache across all runs, and
+/// by groups of a few columns, which the product streams better than dozens at once
+/// (measured on david1: 0.20 s against 0.26 s per solve for whole-height products per run).
+/// With more threads each run is one product that faer splits.
+fn subtract_runs(
+    basis: MatRef<'_, f64>,
+    coefficients: MatRef<'_, f64>,
+    runs: &[Range<usize>],
+    mut block: MatMut<'_, f64>,
+    par: Par,
+) {
+    if !matches!(par, Par::Seq) {
+        for run in runs {
+            matmul(
+                block.rb_mut(),
+                Accum::Add,
+                basis.subcols(run.start, run.len()),
+                coefficients.subcols(run.start, run.len()).transpose(),
+                -1.0,
+                par,
+            );
+        }
+        return;
+    }
+    let n = basis.nrows();
+    for first_row in (0..n).step_by(SUBTRACT_BAND) {
+        let rows = SUBTRACT_BAND.min(n - first_row);
+        let band = basis.subrows(first_row, rows);
+        let groups = runs.iter().flat_map(|run| {
+            let end = run.end;
+            run.clone()
+                .step_by(SUBTRACT_COLUMNS)
+                .map(move |start| start..(start + SUBTRACT_COLUMNS).min(end))
+        });
+        for group in groups {
+            matmul(
+                block.rb_mut().subrows_mut(first_row, rows),
+                Accum::Add,
+                band.subcols(group.start, group.len()),
+                coefficients.subcols(group.start, group.len()).transpose(),
+                -1.0,
+                Par::Seq,
+            );
+        }
+    }
 }
 
 /// Orthonormalises `block` against `basis` and within itself (QR by repeated Gram-Schmidt),
@@ -649,52 +760,46 @@ struct Pairs {
 
 impl Pairs {
     /// From standard-form vectors y = A^{1/2} φ: φ, λ by the Rayleigh quotient φᵀLφ / φᵀAφ,
-    /// and ‖Lφ − λAφ‖₂ / (‖L‖₁ + |λ|‖A‖₁), sharing one product Lφ.
-    fn from_standard_form(
-        operators: &Operators,
-        sqrt_mass: &[f64],
-        mut y: Mat<f64>,
-        par: Par,
-    ) -> Self {
+    /// and ‖Lφ − λAφ‖₂ / (‖L‖₁ + |λ|‖A‖₁), sharing one product Lφ per pair.
+    fn from_standard_form(operators: &Operators, sqrt_mass: &[f64], mut y: Mat<f64>) -> Self {
         let (n, k) = (y.nrows(), y.ncols());
         for j in 0..k {
-            for (x, s) in y.col_mut(j).iter_mut().zip(sqrt_mass) {
+            for (x, s) in column_slice_mut(y.col_mut(j)).iter_mut().zip(sqrt_mass) {
                 *x /= s;
             }
         }
-        let phi = y;
-        let mut lphi = Mat::<f64>::zeros(n, k);
-        sparse_dense_matmul(
-            lphi.as_mut(),
-            Accum::Replace,
-            operators.stiffness.as_ref(),
-            phi.as_ref(),
-            1.0,
-            par,
-        );
         let stiffness_norm = one_norm(&operators.stiffness);
         let mass_norm = operators.mass.iter().cloned().fold(0.0, f64::max);
         let mut values = Vec::with_capacity(k);
         let mut residuals = Vec::with_capacity(k);
-        for j in 0..k {
-            let (p, lp) = (phi.col(j), lphi.col(j));
-            let (mut num, mut den) = (0.0, 0.0);
-            for i in 0..n {
-                num += p[i] * lp[i];
-                den += p[i] * p[i] * operators.mass[i];
+        let mut products = vec![[0.0; RESIDUAL_LANES]; n];
+        for first in (0..k).step_by(RESIDUAL_LANES) {
+            let lanes = RESIDUAL_LANES.min(k - first);
+            let phi = y.as_ref().subcols(first, lanes);
+            let quotients = stiffness_products(operators, phi, &mut products);
+            for (lane, (numerator, denominator)) in quotients.into_iter().take(lanes).enumerate() {
+                let lambda = numerator / denominator;
+                let p = column_slice(phi.col(lane));
+                let r: f64 = products
+                    .iter()
+                    .zip(p)
+                    .zip(&operators.mass)
+                    .map(|((lp, p), m)| (lp[lane] - lambda * m * p).powi(2))
+                    .sum();
+                values.push(lambda);
+                residuals.push(r.sqrt() / (stiffness_norm + lambda.abs() * mass_norm));
             }
-            let lambda = num / den;
-            let r: f64 = (0..n)
-                .map(|i| (lp[i] - lambda * operators.mass[i] * p[i]).powi(2))
-                .sum();
-            values.push(lambda);
-            residuals.push(r.sqrt() / (stiffness_norm + lambda.abs() * mass_norm));
         }
         let order = ascending_order(&values);
-        let mut vectors = Mat::<f64>::zeros(n, k);
-        for (j, &from) in order.iter().enumerate() {
-            vectors.col_mut(j).copy_from(phi.col(from));
-        }
+        let vectors = if order.iter().enumerate().all(|(j, &from)| j == from) {
+            y
+        } else {
+            let mut sorted = Mat::<f64>::zeros(n, k);
+            for (j, &from) in order.iter().enumerate() {
+                sorted.col_mut(j).copy_from(y.col(from));
+            }
+            sorted
+        };
         Self {
             values: order.iter().map(|&j| values[j]).collect(),
             residuals: order.iter().map(|&j| residuals[j]).collect(),
@@ -703,21 +808,93 @@ impl Pairs {
     }
 }
 
-/// ‖ΦᵀAΦ − I‖_max.
-fn orthonormality_error(sqrt_mass: &[f64], vectors: MatRef<'_, f64>, par: Par) -> f64 {
-    let weighted = Mat::from_fn(vectors.nrows(), vectors.ncols(), |i, j| {
-        vectors[(i, j)] * sqrt_mass[i]
+/// Pairs whose residuals `Pairs::from_standard_form` measures in one sweep over L.
+const RESIDUAL_LANES: usize = 4;
+
+/// products[i][lane] ← (L φ_lane)_i for up to `RESIDUAL_LANES` columns φ, and per column the
+/// Rayleigh quotient's numerator φᵀLφ and denominator φᵀAφ. L is symmetric, so its column i
+/// is its row i: each entry of the product is one sparse dot product, written once, and each
+/// entry of L is read once for all the columns.
+fn stiffness_products(
+    operators: &Operators,
+    phi: MatRef<'_, f64>,
+    products: &mut [[f64; RESIDUAL_LANES]],
+) -> [(f64, f64); RESIDUAL_LANES] {
+    let stiffness = operators.stiffness.as_ref();
+    let (symbolic, stiffness_values) = (stiffness.symbolic(), stiffness.val());
+    let row_indices = symbolic.row_idx();
+    // A partial group repeats its first column in the missing lanes, which keeps the inner
+    // loop at a fixed width; those lanes' results are not read.
+    let columns: [&[f64]; RESIDUAL_LANES] = std::array::from_fn(|lane| {
+        column_slice(phi.col(if lane < phi.ncols() { lane } else { 0 }))
     });
-    let k = vectors.ncols();
+    let mut quotients = [(0.0, 0.0); RESIDUAL_LANES];
+    for (row, (product, &mass)) in products.iter_mut().zip(&operators.mass).enumerate() {
+        let range = symbolic.col_range(row);
+        let mut sums = [0.0; RESIDUAL_LANES];
+        for (&i, &v) in row_indices[range.clone()]
+            .iter()
+            .zip(&stiffness_values[range])
+        {
+            for (sum, column) in sums.iter_mut().zip(&columns) {
+                *sum += v * column[i];
+            }
+        }
+        *product = sums;
+        for ((quotient, column), sum) in quotients.iter_mut().zip(&columns).zip(sums) {
+            let p = column[row];
+            quotient.0 += p * sum;
+            quotient.1 += p * p * mass;
+        }
+    }
+    quotients
+}
+
+/// A column of a column-major matrix as a slice.
+fn column_slice(column: faer::ColRef<'_, f64>) -> &[f64] {
+    column
+        .try_as_col_major()
+        .expect("columns of an owned matrix are contiguous")
+        .as_slice()
+}
+
+/// A column of an owned (column-major) matrix as a slice.
+fn column_slice_mut(column: faer::ColMut<'_, f64>) -> &mut [f64] {
+    column
+        .try_as_col_major_mut()
+        .expect("columns of an owned matrix are contiguous")
+        .as_slice_mut()
+}
+
+/// Rows of Φ weighted at a time by `orthonormality_error`.
+const GRAM_BAND: usize = 1024;
+
+/// ‖ΦᵀAΦ − I‖_max, accumulating the Gram matrix over bands of rows of A^{1/2}Φ so that the
+/// weighted copy never exists whole.
+fn orthonormality_error(sqrt_mass: &[f64], vectors: MatRef<'_, f64>, par: Par) -> f64 {
+    let (n, k) = (vectors.nrows(), vectors.ncols());
     let mut gram = Mat::<f64>::zeros(k, k);
-    matmul(
-        gram.as_mut(),
-        Accum::Replace,
-        weighted.transpose(),
-        weighted.as_ref(),
-        1.0,
-        par,
-    );
+    let mut band = Mat::<f64>::zeros(GRAM_BAND.min(n), k);
+    let mut start = 0;
+    while start < n {
+        let rows = GRAM_BAND.min(n - start);
+        let mut weighted = band.as_mut().subrows_mut(0, rows);
+        for j in 0..k {
+            let source = vectors.col(j).subrows(start, rows);
+            for (i, w) in weighted.rb_mut().col_mut(j).iter_mut().enumerate() {
+                *w = source[i] * sqrt_mass[start + i];
+            }
+        }
+        matmul(
+            gram.as_mut(),
+            Accum::Add,
+            weighted.rb().transpose(),
+            weighted.rb(),
+            1.0,
+            par,
+        );
+        start += rows;
+    }
     let mut worst: f64 = 0.0;
     for i in 0..k {
         for j in 0..k {
@@ -745,15 +922,15 @@ fn ascending_order(values: &[f64]) -> Vec<usize> {
 /// Makes each column's entry of largest magnitude (the first, on exact ties) positive.
 fn fix_signs(mut vectors: MatMut<'_, f64>) {
     for j in 0..vectors.ncols() {
-        let mut best = 0;
-        for i in 0..vectors.nrows() {
-            if vectors[(i, j)].abs() > vectors[(best, j)].abs() {
-                best = i;
+        let mut column = vectors.rb_mut().col_mut(j);
+        let (mut best, mut largest) = (0.0, -1.0);
+        for &v in column.rb().iter() {
+            if v.abs() > largest {
+                (best, largest) = (v, v.abs());
             }
         }
-        if vectors[(best, j)] < 0.0 {
-            let mut col = vectors.rb_mut().col_mut(j);
-            col *= faer::Scale(-1.0);
+        if best < 0.0 {
+            column *= faer::Scale(-1.0);
         }
     }
 }
@@ -770,5 +947,207 @@ impl SplitMix64 {
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
         z ^= z >> 31;
         (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffsym_laplacian::assemble;
+    use diffsym_loader::procedural::icosphere;
+    use faer::sparse::linalg::matmul::sparse_dense_matmul;
+
+    fn random(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+        let mut rng = SplitMix64(seed);
+        Mat::from_fn(rows, cols, |_, _| rng.uniform())
+    }
+
+    fn max_difference(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+        let mut worst: f64 = 0.0;
+        for j in 0..a.ncols() {
+            for i in 0..a.nrows() {
+                worst = worst.max((a[(i, j)] - b[(i, j)]).abs());
+            }
+        }
+        worst
+    }
+
+    /// An n × m matrix with orthonormal columns.
+    fn orthonormal(n: usize, m: usize, seed: u64) -> Mat<f64> {
+        let mut q = random(n, m, seed);
+        let mut rng = SplitMix64(seed + 1);
+        orthonormalize_block(
+            Mat::<f64>::zeros(n, 0).as_ref(),
+            q.as_mut(),
+            &mut rng,
+            Par::Seq,
+        );
+        q
+    }
+
+    #[test]
+    fn rotation_in_place_matches_a_product_into_a_separate_matrix() {
+        // Two full bands and a partial one; the rotation keeps fewer columns than it reads.
+        let n = 2 * ROTATION_BAND + 37;
+        let basis = random(n, 13, 1);
+        let rotation = random(13, 9, 2);
+        let mut expected = Mat::<f64>::zeros(n, 9);
+        matmul(
+            expected.as_mut(),
+            Accum::Replace,
+            basis.as_ref(),
+            rotation.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for par in [Par::Seq, Par::rayon(2)] {
+            let mut rotated = basis.clone();
+            rotate_in_place(rotated.as_mut(), rotation.as_ref(), par);
+            let kept = rotated.as_ref().subcols(0, 9);
+            assert!(max_difference(kept, expected.as_ref()) < 1e-13);
+            assert_eq!(rotated.as_ref().subcols(9, 4), basis.as_ref().subcols(9, 4));
+        }
+    }
+
+    #[test]
+    fn subtracting_runs_by_bands_matches_whole_products() {
+        let n = 2 * SUBTRACT_BAND + 11;
+        let basis = random(n, 30, 3);
+        let coefficients = random(4, 30, 4);
+        let block = random(n, 4, 5);
+        // A run longer than one group of columns, a short one and one at the very end.
+        let runs = [0..3, 5..20, 29..30];
+        let mut expected = block.clone();
+        for run in &runs {
+            for j in run.clone() {
+                for c in 0..4 {
+                    let mut w = expected.col_mut(c);
+                    w -= faer::Scale(coefficients[(c, j)]) * basis.col(j);
+                }
+            }
+        }
+        for par in [Par::Seq, Par::rayon(2)] {
+            let mut updated = block.clone();
+            subtract_runs(
+                basis.as_ref(),
+                coefficients.as_ref(),
+                &runs,
+                updated.as_mut(),
+                par,
+            );
+            assert!(max_difference(updated.as_ref(), expected.as_ref()) < 1e-13);
+        }
+    }
+
+    #[test]
+    fn projection_leaves_the_block_orthogonal_and_returns_what_it_removed() {
+        let (n, size, width) = (3000, 40, 4);
+        let basis = orthonormal(n, size, 6);
+        // A block mostly inside the span of the basis, as a Krylov step's is.
+        let inside = random(size, width, 7);
+        let mut block = random(n, width, 8);
+        matmul(
+            block.as_mut(),
+            Accum::Add,
+            basis.as_ref(),
+            inside.as_ref(),
+            1e3,
+            Par::Seq,
+        );
+        let original = block.clone();
+        let coefficients = project_out(basis.as_ref(), block.as_mut(), size - 2 * width, Par::Seq);
+        let mut overlap = Mat::<f64>::zeros(width, size);
+        matmul(
+            overlap.as_mut(),
+            Accum::Replace,
+            block.transpose(),
+            basis.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for c in 0..width {
+            let norm = block.col(c).norm_l2();
+            let worst = (0..size).map(|j| overlap[(c, j)].abs()).fold(0.0, f64::max);
+            assert!(worst <= 1e-13 * norm, "column {c}: {worst:e} of {norm:e}");
+        }
+        // original = block + basis · coefficientsᵀ.
+        let mut rebuilt = block.clone();
+        matmul(
+            rebuilt.as_mut(),
+            Accum::Add,
+            basis.as_ref(),
+            coefficients.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        assert!(max_difference(rebuilt.as_ref(), original.as_ref()) < 1e-9);
+    }
+
+    #[test]
+    fn residuals_match_a_direct_sparse_product() {
+        let (p, t) = icosphere(3);
+        let operators = assemble(&p, &t).unwrap();
+        let n = operators.len();
+        let sqrt_mass: Vec<f64> = operators.mass.iter().map(|m| m.sqrt()).collect();
+        // Six columns: one full group of lanes and a partial one.
+        let y = orthonormal(n, 6, 9);
+        let pairs = Pairs::from_standard_form(&operators, &sqrt_mass, y.clone());
+        let phi = Mat::from_fn(n, 6, |i, j| y[(i, j)] / sqrt_mass[i]);
+        let mut lphi = Mat::<f64>::zeros(n, 6);
+        sparse_dense_matmul(
+            lphi.as_mut(),
+            Accum::Replace,
+            operators.stiffness.as_ref(),
+            phi.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let stiffness_norm = one_norm(&operators.stiffness);
+        let mass_norm = operators.mass.iter().cloned().fold(0.0, f64::max);
+        let mut expected: Vec<(f64, f64)> = (0..6)
+            .map(|j| {
+                let m = &operators.mass;
+                let num: f64 = (0..n).map(|i| phi[(i, j)] * lphi[(i, j)]).sum();
+                let den: f64 = (0..n).map(|i| phi[(i, j)] * phi[(i, j)] * m[i]).sum();
+                let lambda = num / den;
+                let r: f64 = (0..n)
+                    .map(|i| (lphi[(i, j)] - lambda * m[i] * phi[(i, j)]).powi(2))
+                    .sum();
+                (
+                    lambda,
+                    r.sqrt() / (stiffness_norm + lambda.abs() * mass_norm),
+                )
+            })
+            .collect();
+        expected.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (j, &(lambda, residual)) in expected.iter().enumerate() {
+            assert!((pairs.values[j] / lambda - 1.0).abs() < 1e-12);
+            assert!((pairs.residuals[j] / residual - 1.0).abs() < 1e-9);
+        }
+        assert!(pairs.values.windows(2).all(|w| w[0] <= w[1]));
+    }
+
+    #[test]
+    fn orthonormality_error_by_bands_matches_a_direct_gram_matrix() {
+        let n = 2 * GRAM_BAND + 5;
+        let mut rng = SplitMix64(10);
+        let sqrt_mass: Vec<f64> = (0..n).map(|_| 1.5 + rng.uniform()).collect();
+        let vectors = random(n, 7, 11);
+        let weighted = Mat::from_fn(n, 7, |i, j| vectors[(i, j)] * sqrt_mass[i]);
+        let mut gram = Mat::<f64>::zeros(7, 7);
+        matmul(
+            gram.as_mut(),
+            Accum::Replace,
+            weighted.transpose(),
+            weighted.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let expected = (0..7)
+            .flat_map(|i| (0..7).map(move |j| (i, j)))
+            .map(|(i, j)| (gram[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs())
+            .fold(0.0, f64::max);
+        let measured = orthonormality_error(&sqrt_mass, vectors.as_ref(), Par::Seq);
+        assert!((measured / expected - 1.0).abs() < 1e-12);
     }
 }
