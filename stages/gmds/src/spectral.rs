@@ -45,8 +45,6 @@ pub struct SpectralMap {
     pub vertices: Vec<SurfacePoint>,
     /// The image of every vertex as its nearest vertex.
     pub image_vertex: Vec<u32>,
-    /// Eigenfunctions of the final functional map.
-    pub basis: usize,
     /// Rounds of fit and re-assignment on the samples.
     pub rounds: usize,
     /// Seconds spent.
@@ -118,9 +116,6 @@ pub fn spectral_polish(
     }
     let rows = Rows::new(vectors);
     let source_rows = Mat::from_fn(m, k, |i, c| vectors[(sources[i] as usize, c)]);
-    let source_norms: Vec<f64> = (0..m)
-        .map(|i| source_rows.row(i).iter().map(|x| x * x).sum())
-        .collect();
     let mut images: Vec<u32> = sources.iter().map(|&s| initial[s as usize]).collect();
     let mut rounds = 0;
     let mut size = params.first.clamp(2, k);
@@ -130,13 +125,7 @@ pub fn spectral_polish(
         let targets = product(source_rows.as_ref(), map.as_ref(), size, par);
         // Each sample's image: the best of its current image and the nearest sample to its
         // target in the basis, walked downhill over the mesh from there.
-        let nearest = nearest_rows(
-            targets.as_ref(),
-            source_rows.as_ref(),
-            &source_norms,
-            size,
-            par,
-        );
+        let nearest = nearest_rows(targets.as_ref(), source_rows.as_ref(), size, par);
         let mut target = vec![0.0; size];
         for i in 0..m {
             for (c, t) in target.iter_mut().enumerate() {
@@ -183,7 +172,6 @@ pub fn spectral_polish(
     Ok(SpectralMap {
         vertices,
         image_vertex,
-        basis: k,
         rounds,
         seconds,
     })
@@ -266,18 +254,13 @@ fn product(source_rows: MatRef<'_, f64>, map: MatRef<'_, f64>, size: usize, par:
 fn nearest_rows(
     targets: MatRef<'_, f64>,
     points: MatRef<'_, f64>,
-    norms_full: &[f64],
     size: usize,
     par: Par,
 ) -> Vec<usize> {
     let points = points.subcols(0, size);
-    let norms: Vec<f64> = if size == points.ncols() && size == norms_full.len() {
-        norms_full.to_vec()
-    } else {
-        (0..points.nrows())
-            .map(|j| points.row(j).iter().map(|x| x * x).sum())
-            .collect()
-    };
+    let norms: Vec<f64> = (0..points.nrows())
+        .map(|j| points.row(j).iter().map(|x| x * x).sum())
+        .collect();
     let mut dots = Mat::<f64>::zeros(targets.nrows(), points.nrows());
     matmul(
         dots.as_mut(),
@@ -383,30 +366,38 @@ fn closest_point(
             -2.0 * (u * e1r + w * e2r) + u * u * e1e1 + 2.0 * u * w * e1e2 + w * w * e2e2
         };
         let det = e1e1 * e2e2 - e1e2 * e1e2;
-        let mut candidates: Vec<(f64, f64)> = vec![(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)];
+        // The corners, the interior minimum and one minimum per edge: at most 7.
+        let mut candidates = [(0.0, 0.0); 7];
+        candidates[1] = (1.0, 0.0);
+        candidates[2] = (0.0, 1.0);
+        let mut count = 3;
+        let mut push = |c: (f64, f64)| {
+            candidates[count] = c;
+            count += 1;
+        };
         if det > 0.0 {
             let u = (e2e2 * e1r - e1e2 * e2r) / det;
             let w = (e1e1 * e2r - e1e2 * e1r) / det;
             if u >= 0.0 && w >= 0.0 && u + w <= 1.0 {
-                candidates.push((u, w));
+                push((u, w));
             }
         }
         // The three edges, each minimised along its segment.
         if e1e1 > 0.0 {
-            candidates.push(((e1r / e1e1).clamp(0.0, 1.0), 0.0));
+            push(((e1r / e1e1).clamp(0.0, 1.0), 0.0));
         }
         if e2e2 > 0.0 {
-            candidates.push((0.0, (e2r / e2e2).clamp(0.0, 1.0)));
+            push((0.0, (e2r / e2e2).clamp(0.0, 1.0)));
         }
         // The edge b → c: (u, w) = (1 − s, s).
         let along = e1e1 - 2.0 * e1e2 + e2e2;
         if along > 0.0 {
             let s = ((e2r - e1r) + (e1e1 - e1e2)) / along;
             let s = s.clamp(0.0, 1.0);
-            candidates.push((1.0 - s, s));
+            push((1.0 - s, s));
         }
         let r2: f64 = (0..k).map(|i| (target[i] - a[i]).powi(2)).sum();
-        for (u, w) in candidates {
+        for &(u, w) in &candidates[..count] {
             let d = r2 + cost(u, w);
             if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
                 best = Some((
