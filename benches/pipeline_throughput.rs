@@ -34,6 +34,7 @@ fn main() {
                     gmds: Default::default(),
                     report: Default::default(),
                     refine: diffsym::pipeline::DEFAULT_REFINE,
+                    screen: diffsym::pipeline::DEFAULT_SCREEN,
                     cache: None,
                     force: true,
                     workers: StageWorkers {

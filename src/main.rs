@@ -175,6 +175,10 @@ struct CoarseOptions {
     /// coarse symmetries only (no dense maps, pictures or symmetry space).
     #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_REFINE)]
     refine: usize,
+    /// How many of the best non-identity symmetries GMDS screens (its coarse level and the
+    /// functional residual) to choose the ones it refines; at least `--refine` are.
+    #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_SCREEN)]
+    screen: usize,
     /// Stress of GMDS (eq. 22): l2 (the paper's experiments) or linf (by reweighting).
     #[arg(long, default_value = "l2", value_parser = parse_norm)]
     gmds_norm: diffsym_gmds::StressNorm,
@@ -353,6 +357,7 @@ fn main() -> ExitCode {
                 coarse: coarse.params(),
                 gmds: coarse.gmds(),
                 refine: coarse.refine,
+                screen: coarse.screen,
                 cache: eigen.cache(),
                 force: false,
                 workers,
@@ -576,6 +581,7 @@ fn run_command(
         coarse: coarse.params(),
         gmds: coarse.gmds(),
         refine: coarse.refine,
+        screen: coarse.screen,
         cache: eigen.cache(),
         force,
         workers: parse_workers(workers)?,
@@ -716,6 +722,7 @@ fn demo(out: &Path, options: &EigenOptions, par: Par) -> Result<ExitCode> {
         coarse: Default::default(),
         gmds: Default::default(),
         refine: diffsym::pipeline::DEFAULT_REFINE,
+        screen: diffsym::pipeline::DEFAULT_SCREEN,
         cache: options.cache(),
         force: true,
         workers: StageWorkers::default(),

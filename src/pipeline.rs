@@ -38,10 +38,16 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v3";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v4";
 
 /// How many of the best non-identity symmetries GMDS refines by default ("the best few").
 pub const DEFAULT_REFINE: usize = 2;
+
+/// How many of the best non-identity symmetries GMDS screens by default, to choose the ones it
+/// refines ([`diffsym_gmds::screen`]). Measured on the 27 shared meshes (TOSCA / kids median
+/// d_C of the chosen map): the search's first alone 0.0215 / 0.0905; the screen's choice of
+/// the best 2 0.0215 / 0.0587, of 4 0.0189 / 0.0587, of 8 the same at twice the cost.
+pub const DEFAULT_SCREEN: usize = 4;
 
 /// Stage names, in pipeline order (the source row is called `source`).
 pub const STAGES: [&str; 9] = [
@@ -95,6 +101,9 @@ pub struct RunOptions {
     /// How many of the best non-identity symmetries GMDS refines into dense maps; 0: the
     /// coarse symmetries only (no dense maps, pictures or symmetry space).
     pub refine: usize,
+    /// How many of the best non-identity symmetries GMDS screens (coarse-level GMDS and the
+    /// functional residual) to choose the `refine` it refines; at least `refine` are.
+    pub screen: usize,
     /// Eigenbasis cache, if any.
     pub cache: Option<EigenbasisCache>,
     /// Recompute meshes whose outputs already exist.
@@ -191,6 +200,10 @@ pub struct MeshSummary {
     pub eigenbasis: EigenbasisSummary,
     /// Approximate symmetries ranked by distortion, the identity first (eq. 11).
     pub symmetries: Vec<SymmetrySummary>,
+    /// Id of the symmetry whose dense map is `best.corr` (the refined one with the lowest
+    /// functional residual); none without dense maps.
+    #[serde(default)]
+    pub best: Option<usize>,
     /// How the search went.
     pub search: SearchSummary,
     /// The mesh's other output files, relative to its folder.
@@ -223,6 +236,10 @@ pub struct SymmetrySummary {
     pub pairs: Vec<[u32; 2]>,
     /// Whether GMDS refined it into a dense map (in `maps.arrow`).
     pub refined: bool,
+    /// For a symmetry GMDS screened: how far its screened map is from a functional isometry
+    /// ([`diffsym_gmds::functional_residual`]); the refined ones are those with the lowest.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub functional_residual: Option<f64>,
     /// What GMDS did, for a refined symmetry.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gmds: Option<GmdsSummary>,
@@ -407,8 +424,10 @@ struct SymmetricMesh {
 struct RefinedMesh {
     symmetric: SymmetricMesh,
     embedding: DiffusionEmbedding,
-    /// (symmetry id, its dense map), best first.
+    /// (symmetry id, its dense map), best (lowest functional residual) first.
     maps: Vec<(usize, DenseMap)>,
+    /// (symmetry id, its functional residual) of every screened symmetry.
+    residuals: Vec<(usize, f64)>,
 }
 
 /// The parameters that change a mesh's results, as recorded in its summary and hashed into
@@ -420,6 +439,7 @@ pub fn parameters_json(options: &RunOptions) -> serde_json::Value {
         "coarse": format!("{:?}", options.coarse),
         "gmds": format!("{:?}", options.gmds),
         "refine": options.refine,
+        "screen": options.screen,
         "space": format!("{:?}", options.report.space),
         "data": options.report.data,
     })
@@ -717,33 +737,61 @@ pub fn run_stream(
             let mesh = &m.solved.mesh;
             let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
             let sources = &m.sampling.points;
-            let mut maps = Vec::new();
-            for symmetry in m.result.symmetries.iter().skip(1).take(options.refine) {
-                let initial: Vec<SurfacePoint> = symmetry
-                    .dense_map
+            // Screen the best few candidates; refine the ones nearest a functional isometry,
+            // best first, from their coarse maps (the refinement repeats the screen's coarse
+            // level exactly, so its stress and d_C "before" are the coarse map's).
+            let mut screened = Vec::new();
+            if options.refine > 0 {
+                for symmetry in m
+                    .result
+                    .symmetries
                     .iter()
-                    .map(|&q| {
-                        surface
-                            .vertex_point(sources[q as usize])
-                            .ok_or_else(|| StageError::msg(format!("sample {q} is on no triangle")))
-                    })
-                    .collect::<Result<_, _>>()?;
+                    .skip(1)
+                    .take(options.screen.max(options.refine))
+                {
+                    let initial: Vec<SurfacePoint> = symmetry
+                        .dense_map
+                        .iter()
+                        .map(|&q| {
+                            surface.vertex_point(sources[q as usize]).ok_or_else(|| {
+                                StageError::msg(format!("sample {q} is on no triangle"))
+                            })
+                        })
+                        .collect::<Result<_, _>>()?;
+                    let candidate = diffsym_gmds::screen(
+                        &embedding,
+                        m.solved.spectrum.basis.vectors.as_ref(),
+                        &surface,
+                        sources,
+                        &m.sampling.cell_area,
+                        &initial,
+                        &options.gmds,
+                        Par::Seq,
+                    )?;
+                    screened.push((symmetry.id, candidate.functional_residual, initial));
+                }
+            }
+            screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            let mut maps = Vec::new();
+            for (id, _, initial) in screened.iter().take(options.refine) {
                 let map = diffsym_gmds::dense_map(
                     &embedding,
                     m.solved.spectrum.basis.vectors.as_ref(),
                     &mesh.positions,
                     &surface,
                     sources,
-                    &initial,
+                    initial,
                     &options.gmds,
                     Par::Seq,
                 )?;
-                maps.push((symmetry.id, map));
+                maps.push((*id, map));
             }
+            let residuals = screened.iter().map(|(id, r, _)| (*id, *r)).collect();
             Ok::<_, StageError>(RefinedMesh {
                 symmetric: m,
                 embedding,
                 maps,
+                residuals,
             })
         })
         .sink(
@@ -804,6 +852,7 @@ fn report(
             },
         embedding,
         maps,
+        residuals,
     } = solved;
     let dir = out.join(&envelope.name);
     let truth = data
@@ -849,6 +898,10 @@ fn report(
                     .map(|&(a, b)| [to_input(a), to_input(b)])
                     .collect(),
                 refined: refined.is_some(),
+                functional_residual: residuals
+                    .iter()
+                    .find(|(id, _)| *id == s.id)
+                    .map(|&(_, r)| r),
                 gmds: refined.map(|r| r.gmds.clone()),
                 plane: refined.and_then(|r| r.plane.clone()),
             }
@@ -878,6 +931,7 @@ fn report(
         parameters: parameters.clone(),
         eigenvalues: basis.values.clone(),
         symmetries,
+        best: maps.first().map(|(id, _)| *id),
         search,
         files: analysis.files,
         symmetry_space: analysis.symmetry_space,
@@ -1199,7 +1253,7 @@ pub fn write_run_report(
                 thumbnail: summary
                     .symmetries
                     .iter()
-                    .find(|s| s.refined)
+                    .find(|s| Some(s.id) == summary.best)
                     .and_then(|s| picture(s.id)),
                 files,
                 space_picture,

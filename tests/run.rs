@@ -214,7 +214,7 @@ fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
             .arg(data.join("shrec16"))
             .arg("--out")
             .arg(out.path())
-            .args(["--no-cache", "-k", "60", "--refine", "0"]);
+            .args(["--no-cache", "-k", "60", "--refine", "0", "--queue", "1"]);
         c
     };
     let child = command()
@@ -309,12 +309,37 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
         .iter()
         .filter(|s| s["refined"] == true)
         .collect();
-    assert_eq!(refined.len(), 2, "the best two non-identity symmetries");
-    assert_eq!(refined[0]["id"], 1);
-    assert_eq!(refined[0]["kind"], "reflection");
-    let gmds = &refined[0]["gmds"];
+    assert_eq!(refined.len(), 2, "two of the screened symmetries");
+    // The screened symmetries are the best few after the identity; the refined ones are those
+    // nearest a functional isometry, and `best.corr` holds the nearest.
+    let residual = |s: &serde_json::Value| s["functional_residual"].as_f64();
+    let screened: Vec<&serde_json::Value> = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| residual(s).is_some())
+        .collect();
+    let ids: Vec<u64> = screened.iter().map(|s| s["id"].as_u64().unwrap()).collect();
+    assert_eq!(ids, (1..=ids.len() as u64).collect::<Vec<_>>());
+    assert!(ids.len() >= 2 && ids.len() <= diffsym::pipeline::DEFAULT_SCREEN);
+    let worst_refined = refined
+        .iter()
+        .filter_map(|s| residual(s))
+        .fold(0.0, f64::max);
+    for s in &screened {
+        if s["refined"] == false {
+            assert!(residual(s).unwrap() >= worst_refined, "{s}");
+        }
+    }
+    let best = refined
+        .iter()
+        .find(|s| s["id"] == summary["best"])
+        .expect("best is a refined symmetry");
+    assert!(refined.iter().all(|s| residual(s) >= residual(best)));
+    assert_eq!(best["kind"], "reflection");
+    let gmds = &best["gmds"];
     assert!(gmds["stress_after"].as_f64().unwrap() < gmds["stress_before"].as_f64().unwrap());
-    assert!(refined[0]["plane"]["normal"].is_array());
+    assert!(best["plane"]["normal"].is_array());
     // maps.arrow: one row per vertex per refined symmetry, the DESIGN §4 columns.
     let file = std::fs::File::open(dir.join("maps.arrow")).unwrap();
     let reader = arrow_ipc::reader::FileReader::try_new(file, None).unwrap();
@@ -342,13 +367,16 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     // best.corr: a line per input vertex.
     let corr = std::fs::read_to_string(dir.join("best.corr")).unwrap();
     assert_eq!(corr.lines().count(), vertices);
-    for file in [
-        "symmetry-1.png",
-        "asymmetry-1.png",
-        "symmetry-1.ply",
-        "asymmetry-2.ply",
-    ] {
-        assert!(dir.join(file).exists(), "{file}");
+    for s in &refined {
+        let id = &s["id"];
+        for file in [
+            format!("symmetry-{id}.png"),
+            format!("asymmetry-{id}.png"),
+            format!("symmetry-{id}.ply"),
+            format!("asymmetry-{id}.ply"),
+        ] {
+            assert!(dir.join(&file).exists(), "{file}");
+        }
     }
     // By default one symmetry space, at ε 0.3 doubled until 150 maps fit.
     let spaces = summary["symmetry_space"].as_array().unwrap();
@@ -501,7 +529,12 @@ fn a_tosca_null_poses_reflection_plane_is_within_5_degrees_of_the_truths() {
         summary["ground_truth"].as_str().map(PathBuf::from),
         Some(data.join("tosca/cat.sym"))
     );
-    let best = &summary["symmetries"][1];
+    let best = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == summary["best"])
+        .unwrap();
     assert_eq!(best["kind"], "reflection");
     // The plane of the dense map's pairs against the plane of the same vertices paired by
     // the truth (measured at k = 50: 0.05° to 0.27° as GMDS changed).

@@ -1,8 +1,10 @@
-//! GMDS on shared meshes: the best non-identity coarse symmetry refined, with its d_C
-//! (eq. 23, geodesic, over the dense samples) against the ground truth before and after.
+//! GMDS on shared meshes as the pipeline runs it: the best `--screen` (default 4)
+//! non-identity coarse symmetries screened, the one nearest a functional isometry refined,
+//! with its d_C (eq. 23, geodesic, over the dense samples) against the ground truth before
+//! and after.
 //!
 //! `cargo run --release -p diffsym-gmds --example gmds_eval -- [--dense N]
-//! [--tolerance F] [--iterations I] [--fine I] [MESH...]`
+//! [--tolerance F] [--iterations I] [--fine I] [--screen N] [MESH...]`
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -17,6 +19,7 @@ fn main() {
     };
     let mut params = CoarseParams::default();
     let mut gmds = GmdsParams::default();
+    let mut screen = 4;
     let mut meshes = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -26,6 +29,7 @@ fn main() {
             "--tolerance" => gmds.tolerance = value().parse().unwrap(),
             "--iterations" => gmds.max_iterations = value().parse().unwrap(),
             "--fine" => gmds.fine_iterations = value().parse().unwrap(),
+            "--screen" => screen = value().parse().unwrap(),
             _ => meshes.push(a),
         }
     }
@@ -40,7 +44,7 @@ fn main() {
         .to_vec();
     }
     for name in meshes {
-        match support::evaluate(&data, &name, &params, &gmds) {
+        match support::evaluate(&data, &name, &params, &gmds, screen) {
             Some(o) => println!("{}", support::line(&o)),
             None => println!("{name}: no non-identity symmetry"),
         }

@@ -20,7 +20,9 @@ use std::time::Instant;
 
 pub mod spectral;
 
-pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
+pub use spectral::{
+    SCREEN_EIGENFUNCTIONS, SpectralMap, SpectralParams, functional_residual, spectral_polish,
+};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
@@ -960,6 +962,65 @@ pub fn dense_map(
         involution,
         extension_seconds,
         polish_seconds: polished.seconds,
+    })
+}
+
+/// A candidate symmetry after the cheap first half of [`refine`], for choosing which
+/// candidates to refine in full.
+#[derive(Debug, Clone)]
+pub struct Screened {
+    /// The images of the samples: the coarse level settled by GMDS, the other samples placed
+    /// against it (no sweep over all of them).
+    pub images: Vec<SurfacePoint>,
+    /// [`functional_residual`] of those images on [`SCREEN_EIGENFUNCTIONS`] eigenfunctions,
+    /// weighted by the samples' cell areas: lower is nearer an isometry.
+    pub functional_residual: f64,
+    /// Seconds spent.
+    pub seconds: f64,
+}
+
+/// Screens a candidate: runs the coarse level of [`refine`] from `initial` (the fine sweeps
+/// left out, a quarter of the cost at N = 1,000) and scores the result by its
+/// [`functional_residual`]. Why: the search ranks candidates by distortions of its own coarse
+/// dense maps, which on posed and glued meshes put a wrong candidate first (centaur2, kid05);
+/// after GMDS the true symmetry stands out as the one nearest a functional isometry (measured:
+/// ranking the best 4 candidates this way took the kids' median d_C from 0.090 to 0.059).
+/// `cell_area` weighs each sample by its Voronoi cell.
+// Every argument is a different piece of one mesh's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
+pub fn screen(
+    embedding: &DiffusionEmbedding,
+    eigenvectors: MatRef<'_, f64>,
+    surface: &Surface,
+    sources: &[u32],
+    cell_area: &[f64],
+    initial: &[SurfacePoint],
+    params: &GmdsParams,
+    par: Par,
+) -> Result<Screened, GmdsError> {
+    let clock = Instant::now();
+    let coarse = GmdsParams {
+        fine_iterations: 0,
+        ..params.clone()
+    };
+    let refined = refine(embedding, surface, sources, initial, &coarse, par)?;
+    let images: Vec<u32> = refined
+        .images
+        .iter()
+        .map(|p| nearest_vertex(p, &surface.triangles))
+        .collect();
+    let functional_residual = functional_residual(
+        eigenvectors,
+        sources,
+        &images,
+        cell_area,
+        SCREEN_EIGENFUNCTIONS,
+    )?;
+    Ok(Screened {
+        images: refined.images,
+        functional_residual,
+        seconds: clock.elapsed().as_secs_f64(),
     })
 }
 

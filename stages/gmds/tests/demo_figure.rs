@@ -20,6 +20,7 @@ struct Setup {
     eigenvectors: faer::Mat<f64>,
     sources: Vec<u32>,
     coarse_images: Vec<SurfacePoint>,
+    cell_area: Vec<f64>,
     area: f64,
 }
 
@@ -69,6 +70,7 @@ fn setup() -> Setup {
         eigenvectors: basis.vectors.clone(),
         sources,
         coarse_images,
+        cell_area: coarse.sampling.cell_area.clone(),
         area: operators.input_area,
     }
 }
@@ -336,4 +338,107 @@ fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
         )
         .is_err()
     );
+}
+
+/// The mirror on one side of the mirror plane, the identity on the other: a fold, as a
+/// partial swap of limbs is.
+fn half_mirror(s: &Setup) -> Vec<u32> {
+    let n = s.positions.len();
+    let spread = |c: usize| {
+        (0..n)
+            .map(|v| (s.positions[v][c] - s.positions[s.mirror[v] as usize][c]).abs())
+            .sum::<f64>()
+    };
+    let axis = (0..3)
+        .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
+        .unwrap();
+    (0..n as u32)
+        .map(|v| {
+            let w = s.mirror[v as usize];
+            if s.positions[v as usize][axis] > s.positions[w as usize][axis] {
+                w
+            } else {
+                v
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn the_functional_residual_tells_the_mirror_from_a_fold() {
+    let s = setup();
+    let residual = |map: &[u32]| {
+        let images: Vec<u32> = s.sources.iter().map(|&v| map[v as usize]).collect();
+        diffsym_gmds::functional_residual(
+            s.eigenvectors.as_ref(),
+            &s.sources,
+            &images,
+            &s.cell_area,
+            diffsym_gmds::SCREEN_EIGENFUNCTIONS,
+        )
+        .unwrap()
+    };
+    let identity: Vec<u32> = (0..s.positions.len() as u32).collect();
+    let (id, mirror, fold) = (
+        residual(&identity),
+        residual(&s.mirror),
+        residual(&half_mirror(&s)),
+    );
+    eprintln!("functional residual: identity {id:.2e}, mirror {mirror:.2e}, fold {fold:.3}");
+    // Measured: identity and mirror 0 to rounding (the figure is exactly symmetric), fold
+    // 0.53.
+    assert!(id < 1e-12, "{id}");
+    assert!(mirror < 1e-8, "{mirror}");
+    assert!(fold > 0.2, "{fold}");
+    // Inputs that do not fit are errors.
+    let call = |points: &[u32], images: &[u32], weights: &[f64], size: usize| {
+        diffsym_gmds::functional_residual(s.eigenvectors.as_ref(), points, images, weights, size)
+    };
+    assert!(call(&s.sources, &s.sources[1..], &s.cell_area, 20).is_err());
+    assert!(call(&s.sources, &s.sources, &s.cell_area[1..], 20).is_err());
+    let outside = vec![s.positions.len() as u32; s.sources.len()];
+    assert!(call(&s.sources, &outside, &s.cell_area, 20).is_err());
+    assert!(call(&s.sources, &s.sources, &s.cell_area, 0).is_err());
+    assert!(call(&[], &[], &[], 20).is_err());
+}
+
+#[test]
+fn screening_scores_the_coarse_reflection_above_a_fold() {
+    let s = setup();
+    let screen = |initial: &[SurfacePoint]| {
+        diffsym_gmds::screen(
+            &s.embedding,
+            s.eigenvectors.as_ref(),
+            &s.surface,
+            &s.sources,
+            &s.cell_area,
+            initial,
+            &GmdsParams::default(),
+            Par::Seq,
+        )
+        .unwrap()
+    };
+    let reflection = screen(&s.coarse_images);
+    let fold_map = half_mirror(&s);
+    let fold_images: Vec<SurfacePoint> = s
+        .sources
+        .iter()
+        .map(|&v| s.surface.vertex_point(fold_map[v as usize]).unwrap())
+        .collect();
+    let fold = screen(&fold_images);
+    eprintln!(
+        "screened: reflection {:.4} ({:.2} s), fold {:.4} ({:.2} s); mirror error {:.4} sqrt(area)",
+        reflection.functional_residual,
+        reflection.seconds,
+        fold.functional_residual,
+        fold.seconds,
+        mirror_error(&s, &reflection.images)
+    );
+    assert_eq!(reflection.images.len(), s.sources.len());
+    on_surface(&s, &reflection.images);
+    // Measured: reflection below 1e-4, fold 0.60; the screened reflection is already
+    // 0.0003·√area from the mirror.
+    assert!(reflection.functional_residual < 1e-3);
+    assert!(fold.functional_residual > 0.2);
+    assert!(mirror_error(&s, &reflection.images) < mirror_error(&s, &s.coarse_images));
 }

@@ -20,6 +20,7 @@ fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
             name,
             &CoarseParams::default(),
             &GmdsParams::default(),
+            4,
         )
         .expect("a non-identity symmetry");
         eprintln!("{}", support::line(&o));

@@ -37,6 +37,7 @@ fn main() {
             "--epsilon" => params.search.epsilon = value().parse().unwrap(),
             "--local" => params.search.local_radius = value().parse().unwrap(),
             "--ranked" => params.search.max_ranked = value().parse().unwrap(),
+            "--keep" => params.search.max_symmetries = value().parse().unwrap(),
             "--free" => params.search.max_free = value().parse().unwrap(),
             "--stationary" => params.search.max_stationary = value().parse().unwrap(),
             "--fold" => params.search.dense.fold_weight = value().parse().unwrap(),

@@ -4,6 +4,7 @@
 use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
 use diffsym_gmds::{
     GmdsParams, Surface, extend_to_vertices, involution_fraction, nearest_vertex, refine,
+    screen as screen_candidate,
 };
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -47,13 +48,15 @@ pub struct Outcome {
 /// Vertices scored for the extended map: an even stride of about this many.
 const SCORED_VERTICES: usize = 500;
 
-/// Loads `name` (relative to `data`), runs the coarse chain and GMDS on its best
-/// non-identity symmetry, and scores both maps. None when only the identity was found.
+/// Loads `name` (relative to `data`), runs the coarse chain, screens its best `screen`
+/// non-identity symmetries, runs GMDS on the one nearest a functional isometry and scores
+/// the maps. None when only the identity was found.
 pub fn evaluate(
     data: &Path,
     name: &str,
     params: &CoarseParams,
     gmds: &GmdsParams,
+    screen: usize,
 ) -> Option<Outcome> {
     let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
     let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
@@ -67,15 +70,40 @@ pub fn evaluate(
         Par::Seq,
     )
     .unwrap();
-    let best = coarse.result.symmetries.get(1)?;
     let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
     let sources = coarse.sampling.points.clone();
     let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
-    let initial: Vec<SurfacePoint> = best
-        .dense_map
+    let coarse_map = |s: &diffsym_search::Symmetry| -> Vec<SurfacePoint> {
+        s.dense_map
+            .iter()
+            .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
+            .collect()
+    };
+    // As the pipeline does: the best `screen` candidates screened, the one nearest a
+    // functional isometry refined.
+    let (best, _) = coarse
+        .result
+        .symmetries
         .iter()
-        .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
-        .collect();
+        .skip(1)
+        .take(screen.max(1))
+        .map(|s| {
+            let residual = screen_candidate(
+                &embedding,
+                basis.vectors.as_ref(),
+                &surface,
+                &sources,
+                &coarse.sampling.cell_area,
+                &coarse_map(s),
+                gmds,
+                Par::Seq,
+            )
+            .unwrap()
+            .functional_residual;
+            (s, residual)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let initial = coarse_map(best);
     let refined = refine(&embedding, &surface, &sources, &initial, gmds, Par::Seq).unwrap();
     let clock = std::time::Instant::now();
     let extended = extend_to_vertices(

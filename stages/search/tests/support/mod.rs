@@ -152,6 +152,18 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
             "  partners {:?} eps {:.3} radius {:.3}",
             partner_dense, coarse.result.stats.epsilon, sampling.sparse_radius
         );
+        for (r, p) in partner_dense.iter().enumerate() {
+            let images: Vec<u32> = coarse.candidates.clusters[r]
+                .iter()
+                .map(|c| c.image)
+                .collect();
+            eprintln!(
+                "  rep {r} partner {:?} found {} candidates {:?}",
+                p,
+                p.is_some_and(|p| coarse.candidates.contains(r, p)),
+                images
+            );
+        }
     }
     let best = symmetries.get(1);
     let reflection_first = best.is_some_and(|s| is_reflection(&s.pairs));

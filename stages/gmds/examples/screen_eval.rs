@@ -1,0 +1,175 @@
+//! The evidence for GMDS's screening (README, "GMDS refinement and dense maps"): on each
+//! shared mesh, every one of the search's best non-identity symmetries is screened
+//! ([`diffsym_gmds::screen`]) and also refined in full, and its functional residual is
+//! printed beside the d_C (eq. 23, geodesic, over about 500 strided vertices) of its dense
+//! map; then, over the TOSCA meshes and over the kids, the median d_C of the map the search
+//! ranks first, of the one the screen chooses, and of the best one (known only from the truth).
+//!
+//! `cargo run --release -p diffsym-gmds --example screen_eval -- [--screen N] [MESH...]`
+
+use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
+use diffsym_gmds::{GmdsParams, Surface};
+use diffsym_loader::ground_truth::SymmetryGroundTruth;
+use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use faer::Par;
+
+/// Per mesh: d_C of the search's first, of the screen's choice and of the best candidate.
+struct Chosen {
+    tosca: bool,
+    first: f64,
+    screened: f64,
+    best: f64,
+}
+
+fn main() {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        eprintln!("no shared data: set DIFFSYM_DATA");
+        std::process::exit(2);
+    };
+    let mut params = CoarseParams::default();
+    let gmds = GmdsParams::default();
+    let mut screen = 8;
+    let mut meshes = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--screen" => screen = args.next().expect("a count").parse().expect("a count"),
+            _ => meshes.push(a),
+        }
+    }
+    if meshes.is_empty() {
+        let tosca = [
+            "cat0", "cat1", "cat2", "cat3", "centaur1", "centaur2", "david1", "david2", "horse1",
+            "horse2", "michael1", "michael2",
+        ];
+        meshes = tosca.iter().map(|m| format!("tosca/{m}.off")).collect();
+        meshes.extend((0..15).map(|i| format!("shrec16/kid{i:02}.off")));
+    }
+    params.search.max_symmetries = params.search.max_symmetries.max(screen + 1);
+    let mut chosen = Vec::new();
+    for name in &meshes {
+        let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
+        let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
+        let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
+        let coarse = coarse_symmetries(
+            &mesh.positions,
+            &mesh.triangles,
+            &operators,
+            &basis,
+            &params,
+            Par::Seq,
+        )
+        .unwrap();
+        let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
+        let sources = &coarse.sampling.points;
+        let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
+        let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(&data, name))
+            .unwrap()
+            .on_cleaned(&mesh);
+        let geodesic = HeatGeodesic::new(
+            &mesh.positions,
+            &mesh.triangles,
+            &operators,
+            &HeatParams::default(),
+            Par::Seq,
+        )
+        .unwrap();
+        let stride = (mesh.positions.len() / 500).max(1);
+        let scored: Vec<u32> = (0..mesh.positions.len() as u32)
+            .step_by(stride)
+            .filter(|&v| partner[v as usize].is_some())
+            .collect();
+        let rows = geodesic.distances(
+            &scored
+                .iter()
+                .filter_map(|&v| partner[v as usize])
+                .collect::<Vec<_>>(),
+        );
+        let diameter = rows.iter().flatten().copied().fold(0.0, f64::max);
+        println!("{name}");
+        // (functional residual, d_C) per candidate, in the search's order.
+        let mut candidates = Vec::new();
+        for s in coarse.result.symmetries.iter().skip(1).take(screen) {
+            let initial: Vec<SurfacePoint> = s
+                .dense_map
+                .iter()
+                .map(|&q| surface.vertex_point(sources[q as usize]).unwrap())
+                .collect();
+            let screened = diffsym_gmds::screen(
+                &embedding,
+                basis.vectors.as_ref(),
+                &surface,
+                sources,
+                &coarse.sampling.cell_area,
+                &initial,
+                &gmds,
+                Par::Seq,
+            )
+            .unwrap();
+            let map = diffsym_gmds::dense_map(
+                &embedding,
+                basis.vectors.as_ref(),
+                &mesh.positions,
+                &surface,
+                sources,
+                &screened.images,
+                &gmds,
+                Par::Seq,
+            )
+            .unwrap();
+            let d_c = scored
+                .iter()
+                .zip(&rows)
+                .map(|(&v, row)| row[map.image_vertex[v as usize] as usize])
+                .sum::<f64>()
+                / scored.len().max(1) as f64
+                / diameter;
+            println!(
+                "  #{} {:<10} search distortion {:.4}  functional residual {:.4} ({:.2} s)  d_C {:.4}",
+                s.id,
+                s.kind.as_str(),
+                s.distortion,
+                screened.functional_residual,
+                screened.seconds,
+                d_c
+            );
+            candidates.push((screened.functional_residual, d_c));
+        }
+        if let Some(&(_, first)) = candidates.first() {
+            let screened = candidates
+                .iter()
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or(f64::NAN, |c| c.1);
+            let best = candidates.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+            chosen.push(Chosen {
+                tosca: name.starts_with("tosca"),
+                first,
+                screened,
+                best,
+            });
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        match v.len() {
+            0 => f64::NAN,
+            n if n % 2 == 1 => v[n / 2],
+            n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+        }
+    };
+    for (label, tosca) in [("TOSCA", true), ("kids", false)] {
+        let set: Vec<&Chosen> = chosen.iter().filter(|c| c.tosca == tosca).collect();
+        let column = |f: fn(&Chosen) -> f64| {
+            let values: Vec<f64> = set.iter().map(|c| f(c)).collect();
+            let above = values.iter().filter(|&&d| d > 0.05).count();
+            format!("{:.4} ({above} above 0.05)", median(values))
+        };
+        println!(
+            "{label} ({} meshes), median d_C: search's first {}, screened of {screen} {}, best of them {}",
+            set.len(),
+            column(|c| c.first),
+            column(|c| c.screened),
+            column(|c| c.best)
+        );
+    }
+}
