@@ -7,8 +7,9 @@
 //! * TOSCA: each pose against a copy glued by `diffsym_perturb` (asymmetric contacts, seeded),
 //!   scored against the class's `.sym` carried onto the copy.
 //!
-//! For each mesh and metric, the best-ranked orientation-reversing coarse symmetry (the best
-//! non-identity one when none reverses orientation) is turned into a map on every vertex two
+//! For each mesh and metric, the coarse symmetry the pipeline would choose (of the search's
+//! best four non-identity ones, the screened map nearest a functional isometry) is turned
+//! into a map on every vertex two
 //! ways, each scored by d_C (eq. 23, heat-method geodesics):
 //! * `coarse`: each vertex goes to the image of its nearest dense sample under the coarse map,
 //!   nearest in the search's own metric: no other metric enters.
@@ -47,7 +48,7 @@ use diffsym_loader::ground_truth::{GroundTruthError, SymmetryGroundTruth};
 use diffsym_loader::{LoadError, Mesh};
 use diffsym_perturb::{ContactParams, FileRequest, PerturbError, PerturbParams};
 use diffsym_reporter::{ReflectionPlane, ReportError, fit_reflection_plane, plane_angle_degrees};
-use diffsym_search::SymmetryKind;
+use diffsym_search::Symmetry;
 use diffsym_search::coarse::{CoarseError, CoarseParams, coarse_symmetries};
 use faer::Par;
 use serde::Serialize;
@@ -433,32 +434,54 @@ impl Runner {
             Par::Seq,
         )?;
         let coarse_seconds = clock.elapsed().as_secs_f64();
-        let symmetries = &coarse.result.symmetries;
-        let chosen = symmetries
+        let clock = Instant::now();
+        let sources = &coarse.sampling.points;
+        let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
+        let embedding = DiffusionEmbedding::new(&p.spectrum.basis, &params.diffusion)?;
+        let coarse_map = |s: &Symmetry| -> Result<Vec<SurfacePoint>, Table1Error> {
+            s.dense_map
+                .iter()
+                .map(|&q| {
+                    surface
+                        .vertex_point(sources[q as usize])
+                        .ok_or_else(|| Table1Error::SampleOffSurface(p.scoring.source.clone()))
+                })
+                .collect()
+        };
+        // As the pipeline chooses: of the best few non-identity symmetries, the one whose
+        // screened map is nearest a functional isometry.
+        let mut chosen: Option<(&Symmetry, f64)> = None;
+        for s in coarse
+            .result
+            .symmetries
             .iter()
             .skip(1)
-            .find(|s| s.kind == SymmetryKind::Reflection)
-            .or_else(|| symmetries.get(1))
-            .ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
-        let sources = &coarse.sampling.points;
+            .take(diffsym::pipeline::DEFAULT_SCREEN)
+        {
+            let residual = diffsym_gmds::screen(
+                &embedding,
+                p.spectrum.basis.vectors.as_ref(),
+                &surface,
+                sources,
+                &coarse.sampling.cell_area,
+                &coarse_map(s)?,
+                &GmdsParams::default(),
+                Par::Seq,
+            )?
+            .functional_residual;
+            if chosen.is_none_or(|(_, best)| residual < best) {
+                chosen = Some((s, residual));
+            }
+        }
+        let (chosen, _) =
+            chosen.ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
         let coarse_images: Vec<u32> = coarse
             .sampling
             .nearest
             .iter()
             .map(|&s| sources[chosen.dense_map[s as usize] as usize])
             .collect();
-        let clock = Instant::now();
-        let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
-        let embedding = DiffusionEmbedding::new(&p.spectrum.basis, &params.diffusion)?;
-        let initial: Vec<SurfacePoint> = chosen
-            .dense_map
-            .iter()
-            .map(|&q| {
-                surface
-                    .vertex_point(sources[q as usize])
-                    .ok_or_else(|| Table1Error::SampleOffSurface(p.scoring.source.clone()))
-            })
-            .collect::<Result<_, _>>()?;
+        let initial = coarse_map(chosen)?;
         let dense = diffsym_gmds::dense_map(
             &embedding,
             p.spectrum.basis.vectors.as_ref(),

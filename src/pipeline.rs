@@ -691,10 +691,18 @@ pub fn run_stream(
                 positions: &m.solved.mesh.positions,
                 triangles: &m.solved.mesh.triangles,
             };
+            let seeds = diffsym_search::coarse::sign_flip_seeds(
+                &m.solved.spectrum.basis,
+                &m.sampling,
+                &m.distances,
+                &options.coarse,
+            )
+            .map_err(|e| StageError::msg(e.to_string()))?;
             let result = diffsym_search::search(
                 &m.distances,
                 &m.sampling,
                 &m.candidates,
+                &seeds,
                 surface,
                 &options.coarse.search,
             );

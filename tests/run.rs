@@ -210,8 +210,11 @@ fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
     let out = tempfile::tempdir().unwrap();
     let command = || {
         let mut c = diffsym();
+        // The kids, then TOSCA: more meshes than the pipeline holds in flight (each stage's
+        // queue and worker), so an interrupt after the first summary leaves some unstarted.
         c.arg("run")
             .arg(data.join("shrec16"))
+            .arg(data.join("tosca"))
             .arg("--out")
             .arg(out.path())
             .args(["--no-cache", "-k", "60", "--refine", "0", "--queue", "1"]);
@@ -242,14 +245,14 @@ fn ctrl_c_drains_the_meshes_in_flight_and_the_next_run_resumes() {
     assert!(stderr.contains("interrupted"), "{stderr}");
     let finished = summaries(out.path()).len();
     assert!(
-        (1..15).contains(&finished),
+        (1..27).contains(&finished),
         "stopped early after draining: {finished}"
     );
     assert!(temporaries(out.path()).is_empty(), "nothing half-written");
     let resumed = command().output().unwrap();
     assert!(resumed.status.success());
     assert!(String::from_utf8_lossy(&resumed.stdout).contains(&format!("{finished} cached")));
-    assert_eq!(summaries(out.path()).len(), 15);
+    assert_eq!(summaries(out.path()).len(), 27);
 }
 
 #[test]

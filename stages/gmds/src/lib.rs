@@ -20,9 +20,7 @@ use std::time::Instant;
 
 pub mod spectral;
 
-pub use spectral::{
-    SCREEN_EIGENFUNCTIONS, SpectralMap, SpectralParams, functional_residual, spectral_polish,
-};
+pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
@@ -972,7 +970,8 @@ pub struct Screened {
     /// The images of the samples: the coarse level settled by GMDS, the other samples placed
     /// against it (no sweep over all of them).
     pub images: Vec<SurfacePoint>,
-    /// [`functional_residual`] of those images on [`SCREEN_EIGENFUNCTIONS`] eigenfunctions,
+    /// [`diffsym_search::spectral::functional_residual`] of those images on
+    /// [`diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS`] eigenfunctions,
     /// weighted by the samples' cell areas: lower is nearer an isometry.
     pub functional_residual: f64,
     /// Seconds spent.
@@ -981,7 +980,7 @@ pub struct Screened {
 
 /// Screens a candidate: runs the coarse level of [`refine`] from `initial` (the fine sweeps
 /// left out, a quarter of the cost at N = 1,000) and scores the result by its
-/// [`functional_residual`]. Why: the search ranks candidates by distortions of its own coarse
+/// [`diffsym_search::spectral::functional_residual`]. Why: the search ranks candidates by distortions of its own coarse
 /// dense maps, which on posed and glued meshes put a wrong candidate first (centaur2, kid05);
 /// after GMDS the true symmetry stands out as the one nearest a functional isometry (measured:
 /// ranking the best 4 candidates this way took the kids' median d_C from 0.090 to 0.059).
@@ -1010,13 +1009,14 @@ pub fn screen(
         .iter()
         .map(|p| nearest_vertex(p, &surface.triangles))
         .collect();
-    let functional_residual = functional_residual(
+    let functional_residual = diffsym_search::spectral::functional_residual(
         eigenvectors,
         sources,
         &images,
         cell_area,
-        SCREEN_EIGENFUNCTIONS,
-    )?;
+        diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+    )
+    .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     Ok(Screened {
         images: refined.images,
         functional_residual,

@@ -38,69 +38,6 @@ impl Default for SpectralParams {
     }
 }
 
-/// Eigenfunctions (after the constant one) on which [`functional_residual`] is measured to
-/// screen candidate maps. Measured on the 27 shared meshes, each mesh's best 8 candidates
-/// refined in full and the one with the lowest residual kept (TOSCA / kids median d_C of the
-/// kept map; the search's first: 0.0215 / 0.0905): on 20 eigenfunctions 0.0165 / 0.0599, on 50
-/// 0.0165 / 0.0599 with one TOSCA mesh more above 0.05, on all 99 0.0189 / 0.0701. Past the
-/// first few dozen the eigenfunctions of a posed or glued shape are no longer each other's
-/// images, so more of them only add noise.
-pub const SCREEN_EIGENFUNCTIONS: usize = 20;
-
-/// How far a map is from a functional isometry: the relative residual
-/// ‖W^½(Φ(f(x)) − Φ(x) C)‖² / ‖W^½ Φ(f(x))‖² of the best orthogonal C on eigenfunctions
-/// 1..=`size` (the constant one left out), over the points `points` with images `images`
-/// (vertices) and weights `weights` (their cells' areas). A near-isometry's functional map on
-/// an A-orthonormal basis is orthogonal, so the true symmetry scores near 0; a map that leaves
-/// part of the shape in place or folds it scores high. Closed form: with M = Xᵀ W Y and σ its
-/// singular values, the residual is (‖X‖² + ‖Y‖² − 2 Σσ) / ‖Y‖² (orthogonal Procrustes).
-pub fn functional_residual(
-    eigenvectors: MatRef<'_, f64>,
-    points: &[u32],
-    images: &[u32],
-    weights: &[f64],
-    size: usize,
-) -> Result<f64, GmdsError> {
-    let vertices = eigenvectors.nrows();
-    if points.len() != images.len() || points.len() != weights.len() {
-        return Err(GmdsError::BadInput(format!(
-            "{} points, {} images and {} weights",
-            points.len(),
-            images.len(),
-            weights.len()
-        )));
-    }
-    if let Some(&v) = points
-        .iter()
-        .chain(images)
-        .find(|&&v| v as usize >= vertices)
-    {
-        return Err(GmdsError::BadInput(format!(
-            "vertex {v} outside the eigenbasis's {vertices} rows"
-        )));
-    }
-    let size = size.min(eigenvectors.ncols().saturating_sub(1));
-    if size == 0 || points.is_empty() {
-        return Err(GmdsError::BadInput(
-            "a functional residual needs points and a non-constant eigenfunction".into(),
-        ));
-    }
-    let rows = |at: &[u32]| {
-        Mat::<f64>::from_fn(at.len(), size, |i, j| {
-            weights[i].max(0.0).sqrt() * eigenvectors[(at[i] as usize, j + 1)]
-        })
-    };
-    let (x, y) = (rows(points), rows(images));
-    let cross = x.transpose() * &y;
-    let sigma: f64 = cross
-        .singular_values()
-        .map_err(|e| GmdsError::BadInput(format!("functional residual SVD failed: {e:?}")))?
-        .iter()
-        .sum();
-    let (xx, yy) = (x.squared_norm_l2(), y.squared_norm_l2());
-    Ok(((xx + yy - 2.0 * sigma) / yy.max(f64::MIN_POSITIVE)).max(0.0))
-}
-
 /// A vertex map after the spectral polish.
 #[derive(Debug, Clone)]
 pub struct SpectralMap {

@@ -147,9 +147,10 @@ fn gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
         refined.iterations,
         refined.seconds
     );
-    // Measured: 0.024 → 0.0002 √area, stress 1.3e-3 → 1.9e-7 (the exact mirror has zero
-    // stress: the figure is symmetric to rounding).
-    assert!(refined.stress_after < 1e-2 * refined.stress_before);
+    // Measured: 0.021 → 0.0010 √area, stress 1.2e-3 → 1.4e-5 (the search's first is a
+    // sign-flip seed; from the enumerated reflection it was 0.024 → 0.0002, stress 1.9e-7:
+    // the exact mirror has zero stress, the figure being symmetric to rounding).
+    assert!(refined.stress_after < 0.05 * refined.stress_before);
     assert!(after < 0.1 * before, "{before} -> {after}");
     assert!(after < 0.002, "{after}");
     assert!(refined.iterations >= 1 && refined.iterations <= GmdsParams::default().max_iterations);
@@ -196,7 +197,7 @@ fn the_linf_form_never_raises_the_largest_residual() {
         linf.max_after,
         l2.max_after
     );
-    assert!(linf.stress_after < 1e-2 * linf.stress_before);
+    assert!(linf.stress_after < 0.05 * linf.stress_before);
 }
 
 #[test]
@@ -369,12 +370,12 @@ fn the_functional_residual_tells_the_mirror_from_a_fold() {
     let s = setup();
     let residual = |map: &[u32]| {
         let images: Vec<u32> = s.sources.iter().map(|&v| map[v as usize]).collect();
-        diffsym_gmds::functional_residual(
+        diffsym_search::spectral::functional_residual(
             s.eigenvectors.as_ref(),
             &s.sources,
             &images,
             &s.cell_area,
-            diffsym_gmds::SCREEN_EIGENFUNCTIONS,
+            diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
         )
         .unwrap()
     };
@@ -392,7 +393,13 @@ fn the_functional_residual_tells_the_mirror_from_a_fold() {
     assert!(fold > 0.2, "{fold}");
     // Inputs that do not fit are errors.
     let call = |points: &[u32], images: &[u32], weights: &[f64], size: usize| {
-        diffsym_gmds::functional_residual(s.eigenvectors.as_ref(), points, images, weights, size)
+        diffsym_search::spectral::functional_residual(
+            s.eigenvectors.as_ref(),
+            points,
+            images,
+            weights,
+            size,
+        )
     };
     assert!(call(&s.sources, &s.sources[1..], &s.cell_area, 20).is_err());
     assert!(call(&s.sources, &s.sources, &s.cell_area[1..], 20).is_err());

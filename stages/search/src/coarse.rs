@@ -14,6 +14,7 @@ use diffsym_matcher::{Candidates, MatcherParams};
 use diffsym_sampler::{Sampling, SamplingError, SamplingParams};
 use faer::Par;
 
+use crate::spectral::{SignFlipParams, SpectralError, sign_flip_maps};
 use crate::{SearchParams, SearchResult, Surface};
 
 /// Every parameter of the coarse chain; `Default` is the project's measured choice.
@@ -33,6 +34,8 @@ pub struct CoarseParams {
     pub matcher: MatcherParams,
     /// Distortion, ε, budgets.
     pub search: SearchParams,
+    /// The spectral sign-flip seeds of the search.
+    pub sign_flips: SignFlipParams,
 }
 
 /// Why the coarse chain failed.
@@ -44,6 +47,9 @@ pub enum CoarseError {
     /// The sampler rejected its input.
     #[error(transparent)]
     Sampling(#[from] SamplingError),
+    /// The sign-flip seeds could not be read off the eigenbasis.
+    #[error(transparent)]
+    Spectral(#[from] SpectralError),
 }
 
 /// Seconds per stage of the coarse chain.
@@ -98,6 +104,23 @@ pub fn distance_cache(
     })
 }
 
+/// The search's spectral seeds ([`sign_flip_maps`]) with the search's own identity test.
+pub fn sign_flip_seeds(
+    basis: &Eigenbasis,
+    sampling: &Sampling,
+    distances: &DistanceMatrix,
+    params: &CoarseParams,
+) -> Result<Vec<Vec<u32>>, SpectralError> {
+    sign_flip_maps(
+        basis.vectors.as_ref(),
+        sampling,
+        distances,
+        params.search.dense.identity_radius,
+        params.search.dense.identity_fraction,
+        &params.sign_flips,
+    )
+}
+
 /// Runs distance cache → sampler → matcher → search on one mesh. `positions` and
 /// `triangles` are the cleaned mesh's (positions in input units), `operators` and `basis`
 /// its Laplacian and eigenbasis.
@@ -122,10 +145,12 @@ pub fn coarse_symmetries(
     let candidates = diffsym_matcher::candidates(&distances, &sampling, &params.matcher);
     timings.matcher = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
+    let seeds = sign_flip_seeds(basis, &sampling, &distances, params)?;
     let result = crate::search(
         &distances,
         &sampling,
         &candidates,
+        &seeds,
         Surface {
             positions,
             triangles,

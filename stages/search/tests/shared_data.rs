@@ -75,18 +75,18 @@ fn coarse_symmetries_on_tosca_and_shrec16() {
             support::line(o)
         );
     }
-    // Floors: measured TOSCA 11/12 (3 accurate), kids 7/15, mean recall 0.88, geodesic 4 of
-    // these 4, with the dense refinement and ranking; less a margin of one or two.
+    // Floors: measured TOSCA 12/12 (6 accurate), kids 8/15, mean recall 0.88, with the
+    // dense refinement and ranking and the sign-flip seeds; less a margin of one.
     assert!(
-        tosca_first >= 10,
+        tosca_first >= 11,
         "TOSCA: reflection first on {tosca_first}/{tosca}"
     );
     assert!(
-        tosca_accurate >= 2,
+        tosca_accurate >= 5,
         "TOSCA: accurate reflection on {tosca_accurate}/{tosca}"
     );
     assert!(
-        kids_first >= 6,
+        kids_first >= 7,
         "kids: reflection first on {kids_first}/{kids}"
     );
     assert!(mean_recall >= 0.8, "mean candidate recall {mean_recall}");
