@@ -401,7 +401,7 @@ fn a_soak_of_hundreds_of_tiny_meshes_keeps_memory_flat() {
     );
     let rss_start = daemon.rss_kib();
     drop_meshes(100..400);
-    wait_until("all 400 are finished", Duration::from_secs(60), || {
+    wait_until("all 400 are finished", Duration::from_secs(120), || {
         finished(&out) == (400, 0)
     });
     let rss_end = daemon.rss_kib();
@@ -419,6 +419,8 @@ fn a_soak_of_hundreds_of_tiny_meshes_keeps_memory_flat() {
         rss_end <= rss_start + 16 * 1024,
         "RSS grew from {rss_start} to {rss_end} KiB over 300 meshes"
     );
-    assert!(seconds <= 60.0, "soak took {seconds:.1} s");
+    // Measured: 40 s before the search's sign-flip seeds, 59 s with them on a quiet 2-core
+    // machine (65 s beside another job): a bound against a stall, not a benchmark.
+    assert!(seconds <= 120.0, "soak took {seconds:.1} s");
     assert!(daemon.terminate().success());
 }

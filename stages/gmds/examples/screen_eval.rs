@@ -5,7 +5,8 @@
 //! map; then, over the TOSCA meshes and over the kids, the median d_C of the map the search
 //! ranks first, of the one the screen chooses, and of the best one (known only from the truth).
 //!
-//! `cargo run --release -p diffsym-gmds --example screen_eval -- [--screen N] [MESH...]`
+//! `cargo run --release -p diffsym-gmds --example screen_eval -- [--screen N] [--flips N]
+//! [--flip-eigenfunctions M] [MESH...]`
 
 use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
 use diffsym_gmds::{GmdsParams, Surface};
@@ -34,6 +35,13 @@ fn main() {
     while let Some(a) = args.next() {
         match a.as_str() {
             "--screen" => screen = args.next().expect("a count").parse().expect("a count"),
+            "--flips" => {
+                params.sign_flips.kept = args.next().expect("a count").parse().expect("a count")
+            }
+            "--flip-eigenfunctions" => {
+                params.sign_flips.eigenfunctions =
+                    args.next().expect("a count").parse().expect("a count")
+            }
             _ => meshes.push(a),
         }
     }

@@ -147,6 +147,7 @@ pub fn sign_flip_maps(
     let row = |i: usize| &values[i * m..(i + 1) * m];
     let radius = identity_radius * sampling.dense_radius;
     let mut scored: Vec<(f64, u32, Vec<u32>)> = Vec::new();
+    let index = SortedRows::new(&values, m);
     let mut target = vec![0.0; m];
     for signs in 1u32..(1 << m) {
         let mut map = Vec::with_capacity(n);
@@ -155,20 +156,7 @@ pub fn sign_flip_maps(
                 let v = row(i)[j];
                 *t = if signs >> j & 1 == 1 { -v } else { v };
             }
-            let mut best = (f64::INFINITY, 0u32);
-            for y in 0..n {
-                let mut d = 0.0;
-                for (a, b) in row(y).iter().zip(&target) {
-                    d += (a - b) * (a - b);
-                    if d >= best.0 {
-                        break;
-                    }
-                }
-                if d < best.0 {
-                    best = (d, y as u32);
-                }
-            }
-            map.push(best.1);
+            map.push(index.nearest(&target));
         }
         let stationary = (0..n)
             .filter(|&i| distances.get(i, map[i] as usize) <= radius)
@@ -198,4 +186,123 @@ pub fn sign_flip_maps(
         .take(params.kept)
         .map(|(_, _, map)| map)
         .collect())
+}
+
+/// Rows of `m` values sorted by their first value, for exact nearest-row queries that scan
+/// outwards from the query's first value and stop once that value alone is farther than the
+/// best found (the samples' φ₁ spreads them along the shape, so few rows are measured).
+struct SortedRows<'a> {
+    values: &'a [f64],
+    m: usize,
+    /// Row indices by increasing first value.
+    order: Vec<u32>,
+    /// The first value of each row in `order`.
+    keys: Vec<f64>,
+}
+
+impl<'a> SortedRows<'a> {
+    fn new(values: &'a [f64], m: usize) -> Self {
+        let rows = values.len() / m.max(1);
+        let mut order: Vec<u32> = (0..rows as u32).collect();
+        order.sort_by(|&a, &b| {
+            values[a as usize * m]
+                .total_cmp(&values[b as usize * m])
+                .then(a.cmp(&b))
+        });
+        let keys = order.iter().map(|&r| values[r as usize * m]).collect();
+        Self {
+            values,
+            m,
+            order,
+            keys,
+        }
+    }
+
+    /// The row nearest `target` (squared Euclidean), the lowest index among equals: the
+    /// same row a scan over all of them finds.
+    fn nearest(&self, target: &[f64]) -> u32 {
+        let start = self.keys.partition_point(|&k| k < target[0]);
+        let mut best = (f64::INFINITY, u32::MAX);
+        let visit = |position: usize, best: &mut (f64, u32)| {
+            let r = self.order[position];
+            let row = &self.values[r as usize * self.m..(r as usize + 1) * self.m];
+            let mut d = 0.0;
+            for (a, b) in row.iter().zip(target) {
+                d += (a - b) * (a - b);
+                if d > best.0 {
+                    return;
+                }
+            }
+            if d < best.0 || r < best.1 {
+                *best = (d, r);
+            }
+        };
+        let (mut up, mut down) = (start, start);
+        loop {
+            let above = (up < self.keys.len()).then(|| (self.keys[up] - target[0]).powi(2));
+            let below = (down > 0).then(|| (self.keys[down - 1] - target[0]).powi(2));
+            match (above, below) {
+                (Some(a), Some(b)) if a.min(b) > best.0 => break,
+                (Some(a), None) if a > best.0 => break,
+                (None, Some(b)) if b > best.0 => break,
+                (None, None) => break,
+                (Some(a), Some(b)) if a <= b => {
+                    visit(up, &mut best);
+                    up += 1;
+                }
+                (Some(_), None) => {
+                    visit(up, &mut best);
+                    up += 1;
+                }
+                _ => {
+                    down -= 1;
+                    visit(down, &mut best);
+                }
+            }
+        }
+        best.1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sorted_rows_find_the_rows_a_full_scan_finds() {
+        // A fixed pseudo-random cloud with repeated rows (ties) and repeated first values.
+        let m = 4;
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+        };
+        let mut values: Vec<f64> = (0..500 * m).map(|_| next()).collect();
+        values.copy_within(0..m, 7 * m);
+        values[20 * m] = values[30 * m];
+        let index = SortedRows::new(&values, m);
+        for q in 0..300 {
+            let target: Vec<f64> = if q < 100 {
+                values[q * m..(q + 1) * m].to_vec()
+            } else {
+                (0..m).map(|_| 1.5 * next()).collect()
+            };
+            let full = (0..500u32)
+                .map(|r| {
+                    let row = &values[r as usize * m..(r as usize + 1) * m];
+                    let d: f64 = row
+                        .iter()
+                        .zip(&target)
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    (d, r)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .unwrap()
+                .1;
+            assert_eq!(index.nearest(&target), full, "query {q}");
+        }
+    }
 }
