@@ -8,9 +8,11 @@
 //! `cargo run --release -p diffsym-gmds --example screen_eval -- [--screen N] [--flips N]
 //! [--flip-eigenfunctions M] [MESH...]`
 
-use diffsym_distance::{DiffusionEmbedding, HeatGeodesic, HeatParams, SurfacePoint};
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{GmdsParams, Surface};
-use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
 use faer::Par;
 
@@ -71,29 +73,12 @@ fn main() {
         let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
         let sources = &coarse.sampling.points;
         let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
-        let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(&data, name))
-            .unwrap()
-            .on_cleaned(&mesh);
-        let geodesic = HeatGeodesic::new(
-            &mesh.positions,
-            &mesh.triangles,
-            &operators,
-            &HeatParams::default(),
-            Par::Seq,
-        )
-        .unwrap();
-        let stride = (mesh.positions.len() / 500).max(1);
-        let scored: Vec<u32> = (0..mesh.positions.len() as u32)
-            .step_by(stride)
-            .filter(|&v| partner[v as usize].is_some())
-            .collect();
-        let rows = geodesic.distances(
-            &scored
-                .iter()
-                .filter_map(|&v| partner[v as usize])
-                .collect::<Vec<_>>(),
+        let partner = support::truth(&data, name, &mesh);
+        let vertices = support::VertexScore::new(
+            mesh.positions.len(),
+            &support::geodesic(&mesh, &operators),
+            &partner,
         );
-        let diameter = rows.iter().flatten().copied().fold(0.0, f64::max);
         println!("{name}");
         // (functional residual, d_C) per candidate, in the search's order.
         let mut candidates = Vec::new();
@@ -125,13 +110,7 @@ fn main() {
                 Par::Seq,
             )
             .unwrap();
-            let d_c = scored
-                .iter()
-                .zip(&rows)
-                .map(|(&v, row)| row[map.image_vertex[v as usize] as usize])
-                .sum::<f64>()
-                / scored.len().max(1) as f64
-                / diameter;
+            let (d_c, _) = vertices.score(&map.image_vertex, vertices.diameter);
             println!(
                 "  #{} {:<10} search distortion {:.4}  functional residual {:.4} ({:.2} s)  d_C {:.4}",
                 s.id,

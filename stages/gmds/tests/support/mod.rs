@@ -51,6 +51,7 @@ const SCORED_VERTICES: usize = 500;
 /// Loads `name` (relative to `data`), runs the coarse chain, screens its best `screen`
 /// non-identity symmetries, runs GMDS on the one nearest a functional isometry and scores
 /// the maps. None when only the identity was found.
+#[allow(dead_code)]
 pub fn evaluate(
     data: &Path,
     name: &str,
@@ -130,17 +131,8 @@ pub fn evaluate(
     )
     .unwrap();
     let involution = involution_fraction(&surface, &image_vertex);
-    let partner = SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name))
-        .unwrap()
-        .on_cleaned(&mesh);
-    let geodesic = HeatGeodesic::new(
-        &mesh.positions,
-        &mesh.triangles,
-        &operators,
-        &HeatParams::default(),
-        Par::Seq,
-    )
-    .unwrap();
+    let partner = truth(data, name, &mesh);
+    let geodesic = geodesic(&mesh, &operators);
     let known: Vec<usize> = (0..sources.len())
         .filter(|&i| partner[sources[i] as usize].is_some())
         .collect();
@@ -162,28 +154,8 @@ pub fn evaluate(
             errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
         )
     };
-    let stride = (mesh.positions.len() / SCORED_VERTICES).max(1);
-    let scored: Vec<u32> = (0..mesh.positions.len() as u32)
-        .step_by(stride)
-        .filter(|&v| partner[v as usize].is_some())
-        .collect();
-    let vertex_rows = geodesic.distances(
-        &scored
-            .iter()
-            .filter_map(|&v| partner[v as usize])
-            .collect::<Vec<_>>(),
-    );
-    let vertex_score = |image_vertex: &[u32]| -> (f64, f64) {
-        let errors: Vec<f64> = scored
-            .iter()
-            .zip(&vertex_rows)
-            .map(|(&v, row)| row[image_vertex[v as usize] as usize])
-            .collect();
-        (
-            errors.iter().sum::<f64>() / errors.len().max(1) as f64 / diameter,
-            errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
-        )
-    };
+    let vertices = VertexScore::new(mesh.positions.len(), &geodesic, &partner);
+    let vertex_score = |image_vertex: &[u32]| vertices.score(image_vertex, diameter);
     let (d_c_vertices, within_vertices) = vertex_score(&image_vertex);
     let (d_c_polished, within_polished) = vertex_score(&polished.image_vertex);
     let (d_c_before, within_before) = score(&initial);
@@ -234,4 +206,73 @@ pub fn line(o: &Outcome) -> String {
         o.within_polished,
         o.polish_seconds
     )
+}
+
+/// The ground-truth partner of every cleaned vertex of the shared mesh `name`.
+pub fn truth(data: &Path, name: &str, mesh: &diffsym_loader::Mesh) -> Vec<Option<u32>> {
+    SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(data, name))
+        .unwrap()
+        .on_cleaned(mesh)
+}
+
+/// Heat-method geodesics on a mesh (eq. 23's distances).
+pub fn geodesic(
+    mesh: &diffsym_loader::Mesh,
+    operators: &diffsym_laplacian::Operators,
+) -> HeatGeodesic {
+    HeatGeodesic::new(
+        &mesh.positions,
+        &mesh.triangles,
+        operators,
+        &HeatParams::default(),
+        Par::Seq,
+    )
+    .unwrap()
+}
+
+/// Geodesic rows from the true partners of an even stride of about [`SCORED_VERTICES`]
+/// vertices (those with a partner), to score vertex maps by d_C.
+pub struct VertexScore {
+    scored: Vec<u32>,
+    rows: Vec<Vec<f64>>,
+    /// The largest distance in the rows: d_C's normaliser when no other is given.
+    #[allow(dead_code)]
+    pub diameter: f64,
+}
+
+impl VertexScore {
+    pub fn new(vertices: usize, geodesic: &HeatGeodesic, partner: &[Option<u32>]) -> Self {
+        let stride = (vertices / SCORED_VERTICES).max(1);
+        let scored: Vec<u32> = (0..vertices as u32)
+            .step_by(stride)
+            .filter(|&v| partner[v as usize].is_some())
+            .collect();
+        let rows = geodesic.distances(
+            &scored
+                .iter()
+                .filter_map(|&v| partner[v as usize])
+                .collect::<Vec<_>>(),
+        );
+        let diameter = rows.iter().flatten().copied().fold(0.0, f64::max);
+        Self {
+            scored,
+            rows,
+            diameter,
+        }
+    }
+
+    /// d_C of the vertex map `image_vertex` over `diameter`, and the fraction of the scored
+    /// vertices within 0.05·√area of their partner.
+    pub fn score(&self, image_vertex: &[u32], diameter: f64) -> (f64, f64) {
+        let errors: Vec<f64> = self
+            .scored
+            .iter()
+            .zip(&self.rows)
+            .map(|(&v, row)| row[image_vertex[v as usize] as usize])
+            .collect();
+        (
+            errors.iter().sum::<f64>() / errors.len().max(1) as f64 / diameter,
+            errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
+        )
+    }
 }
