@@ -13,7 +13,7 @@ mod support;
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{GmdsParams, Surface};
-use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
+use diffsym_search::coarse::CoarseParams;
 use faer::Par;
 
 /// Per mesh: d_C of the search's first, of the screen's choice and of the best candidate.
@@ -58,18 +58,12 @@ fn main() {
     params.search.max_symmetries = params.search.max_symmetries.max(screen + 1);
     let mut chosen = Vec::new();
     for name in &meshes {
-        let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
-        let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
-        let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
-        let coarse = coarse_symmetries(
-            &mesh.positions,
-            &mesh.triangles,
-            &operators,
-            &basis,
-            &params,
-            Par::Seq,
-        )
-        .unwrap();
+        let support::Prepared {
+            mesh,
+            operators,
+            basis,
+            coarse,
+        } = support::prepare(&data, name, &params);
         let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
         let sources = &coarse.sampling.points;
         let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();

@@ -59,18 +59,12 @@ pub fn evaluate(
     gmds: &GmdsParams,
     screen: usize,
 ) -> Option<Outcome> {
-    let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
-    let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
-    let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
-    let coarse = coarse_symmetries(
-        &mesh.positions,
-        &mesh.triangles,
-        &operators,
-        &basis,
-        params,
-        Par::Seq,
-    )
-    .unwrap();
+    let Prepared {
+        mesh,
+        operators,
+        basis,
+        coarse,
+    } = prepare(data, name, params);
     let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
     let sources = coarse.sampling.points.clone();
     let embedding = DiffusionEmbedding::new(&basis, &params.diffusion).unwrap();
@@ -274,5 +268,35 @@ impl VertexScore {
             errors.iter().sum::<f64>() / errors.len().max(1) as f64 / diameter,
             errors.iter().filter(|&&e| e <= 0.05).count() as f64 / errors.len().max(1) as f64,
         )
+    }
+}
+
+/// A shared mesh with its operators, default eigenbasis and coarse symmetries.
+pub struct Prepared {
+    pub mesh: diffsym_loader::Mesh,
+    pub operators: diffsym_laplacian::Operators,
+    pub basis: diffsym_eigensolver::Eigenbasis,
+    pub coarse: diffsym_search::coarse::Coarse,
+}
+
+/// Loads `name` (relative to `data`), solves its default eigenbasis and runs the coarse chain.
+pub fn prepare(data: &Path, name: &str, params: &CoarseParams) -> Prepared {
+    let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
+    let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
+    let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
+    let coarse = coarse_symmetries(
+        &mesh.positions,
+        &mesh.triangles,
+        &operators,
+        &basis,
+        params,
+        Par::Seq,
+    )
+    .unwrap();
+    Prepared {
+        mesh,
+        operators,
+        basis,
+        coarse,
     }
 }
