@@ -61,7 +61,7 @@ pub struct CoarseTimings {
     pub sampler: f64,
     /// Dense distance matrix, histograms and candidates.
     pub matcher: f64,
-    /// Branch-and-bound, refinement, dense extension.
+    /// Sign-flip seeds, branch-and-bound, refinement, dense extension.
     pub search: f64,
 }
 
