@@ -31,11 +31,15 @@ pub struct RefinedSymmetry<'a> {
     pub map: &'a DenseMap,
     /// Local asymmetry of every cleaned vertex (eq. 8).
     pub asymmetry: &'a [f64],
+    /// Its L2 form (root mean square over the samples in place of the maximum), which the
+    /// heat map paints.
+    pub asymmetry_rms: &'a [f64],
 }
 
 /// Writes `maps.arrow`: one row per kept vertex per refined symmetry, columns `symmetry`,
 /// `vertex`, `image_vertex`, `image_face`, `u`, `v`, `w` (barycentric weights of the image in
-/// `image_face`, its corners in file order) and `asymmetry` (eq. 8), in input indices.
+/// `image_face`, its corners in file order), `asymmetry` (eq. 8) and `asymmetry_rms` (its L2
+/// form), in input indices.
 pub fn write_maps_arrow(
     path: &Path,
     mesh: &Mesh,
@@ -48,6 +52,7 @@ pub fn write_maps_arrow(
     let mut image_face = Vec::with_capacity(rows);
     let mut weights: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(rows));
     let mut asymmetry = Vec::with_capacity(rows);
+    let mut asymmetry_rms = Vec::with_capacity(rows);
     for r in refined {
         for (v, point) in r.map.vertices.iter().enumerate() {
             symmetry.push(r.id as u32);
@@ -58,6 +63,7 @@ pub fn write_maps_arrow(
                 column.push(w);
             }
             asymmetry.push(r.asymmetry[v]);
+            asymmetry_rms.push(r.asymmetry_rms[v]);
         }
     }
     let [u, v, w] = weights;
@@ -70,6 +76,7 @@ pub fn write_maps_arrow(
         Field::new("v", DataType::Float64, false),
         Field::new("w", DataType::Float64, false),
         Field::new("asymmetry", DataType::Float64, false),
+        Field::new("asymmetry_rms", DataType::Float64, false),
     ]);
     let batch = RecordBatch::try_new(
         Arc::new(schema),
@@ -82,6 +89,7 @@ pub fn write_maps_arrow(
             Arc::new(Float64Array::from(v)),
             Arc::new(Float64Array::from(w)),
             Arc::new(Float64Array::from(asymmetry)),
+            Arc::new(Float64Array::from(asymmetry_rms)),
         ],
     )
     .map_err(std::io::Error::other)?;
@@ -117,20 +125,23 @@ pub fn write_corr(path: &Path, mesh: &Mesh, map: &DenseMap) -> std::io::Result<(
 
 /// The pictures and coloured meshes of one refined symmetry, written into `dir`:
 /// `symmetry-<id>.ply` / `.png` (symmetric parts in one colour, fig. 1) and
-/// `asymmetry-<id>.ply` / `.png` (the local asymmetry heat map, fig. 3). Returns the files
-/// written, relative to `dir`.
+/// `asymmetry-<id>.ply` / `.png` (the local asymmetry heat map, fig. 3: the L2 form, grey at
+/// 0 to blue at its largest value; eq. 8's maximum over the samples is dominated by the few
+/// worst-placed samples and paints the whole body alike). `asymmetry_time` is the diffusion
+/// time of its metric, for the caption. Returns the files written, relative to `dir`.
 pub fn write_pictures(
     dir: &Path,
     mesh: &Mesh,
     embedding: &DiffusionEmbedding,
     samples: &[u32],
     symmetry: &RefinedSymmetry<'_>,
-    global_asymmetry: f64,
+    asymmetry_time: f64,
 ) -> Result<Vec<PathBuf>, ReportError> {
     let id = symmetry.id;
     let parts =
         symmetric_part_colours(embedding, &mesh.triangles, samples, &symmetry.map.vertices)?;
-    let heat = asymmetry_colours(symmetry.asymmetry, global_asymmetry);
+    let peak = symmetry.asymmetry_rms.iter().copied().fold(0.0, f64::max);
+    let heat = asymmetry_colours(symmetry.asymmetry_rms, peak);
     let params = RenderParams::default();
     let mut written = Vec::new();
     for (stem, colours, caption) in [
@@ -146,7 +157,8 @@ pub fn write_pictures(
             format!("asymmetry-{id}"),
             &heat,
             format!(
-                "local asymmetry of symmetry {id} (eq. 8): grey 0 to blue {global_asymmetry:.4}"
+                "local asymmetry of symmetry {id} (eq. 8, L2 over the samples, t = {asymmetry_time}): \
+                 grey 0 to blue {peak:.4}"
             ),
         ),
     ] {

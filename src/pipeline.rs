@@ -38,7 +38,7 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v4";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v5";
 
 /// How many of the best non-identity symmetries GMDS refines by default ("the best few").
 pub const DEFAULT_REFINE: usize = 2;
@@ -270,11 +270,16 @@ pub struct GmdsSummary {
     pub polish_seconds: f64,
     /// Fraction of vertices v with f(f(v)) within one ring of v.
     pub involution: f64,
-    /// Global asymmetry: the largest local asymmetry (eq. 8), relative to the representatives'
-    /// diameter.
+    /// Global asymmetry: the largest local asymmetry (eq. 8), in the diffusion metric of the
+    /// run's smallest t, relative to the representatives' diameter in that metric.
     pub global_asymmetry: f64,
     /// The vertex (input index) where it is reached.
     pub worst_vertex: u32,
+    /// The largest L2 form of the local asymmetry (the root mean square over the samples in
+    /// place of eq. 8's maximum), same metric and units: the top of the heat map's scale.
+    pub rms_asymmetry_peak: f64,
+    /// The diffusion time t of the metric the asymmetry is measured in (the run's smallest).
+    pub asymmetry_time: f64,
 }
 
 /// The symmetry space of a mesh at one ε in `summary.json` (sec. 3.3, fig. 5-6).
@@ -1029,12 +1034,15 @@ fn analyse(
     truth: Option<&[Option<u32>]>,
 ) -> Result<Analysis, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let normaliser = diffsym_reporter::sample_diameter(embedding, sampling.representatives());
+    // Local asymmetry in the finest scale's metric: coarser times average a local defect away
+    // over the body (measured on a stretched hand: README, "Pictures").
+    let local = embedding.finest_scale();
+    let normaliser = diffsym_reporter::sample_diameter(&local, sampling.representatives());
     let mut refined = Vec::new();
     let mut asymmetries = Vec::new();
     for (id, map) in maps {
         let asymmetry = diffsym_reporter::local_asymmetry(
-            embedding,
+            &local,
             diffsym_reporter::MapImages {
                 triangles: &mesh.triangles,
                 samples: &sampling.points,
@@ -1086,6 +1094,8 @@ fn analyse(
                 involution: map.involution,
                 global_asymmetry: asymmetry.global,
                 worst_vertex: mesh.vertex_to_input[asymmetry.worst_vertex as usize],
+                rms_asymmetry_peak: asymmetry.per_vertex_rms.iter().copied().fold(0.0, f64::max),
+                asymmetry_time: local.scales()[0].t,
             },
             plane,
         });
@@ -1102,6 +1112,7 @@ fn analyse(
                 distortion: symmetry.map_or(f64::NAN, |s| s.distortion),
                 map,
                 asymmetry: &asymmetry.per_vertex,
+                asymmetry_rms: &asymmetry.per_vertex_rms,
             }
         })
         .collect();
@@ -1115,7 +1126,7 @@ fn analyse(
         crate::outputs::write_corr(&path, mesh, symmetries[0].map).map_err(|e| io(&path, e))?;
         files.push(PathBuf::from("best.corr"));
     }
-    for (symmetry, asymmetry) in symmetries.iter().zip(&asymmetries) {
+    for symmetry in &symmetries {
         files.extend(
             crate::outputs::write_pictures(
                 dir,
@@ -1123,7 +1134,7 @@ fn analyse(
                 embedding,
                 &sampling.points,
                 symmetry,
-                asymmetry.global,
+                local.scales()[0].t,
             )
             .map_err(|e| e.to_string())?,
         );

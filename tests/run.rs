@@ -362,7 +362,8 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
             "u",
             "v",
             "w",
-            "asymmetry"
+            "asymmetry",
+            "asymmetry_rms"
         ]
     );
     let rows: usize = reader.map(|batch| batch.unwrap().num_rows()).sum();

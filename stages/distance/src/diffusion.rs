@@ -63,6 +63,9 @@ pub struct DiffusionEmbedding {
     dimension: usize,
     vertices: usize,
     scales: Vec<TimeScale>,
+    /// How many coordinates each scale holds, in the order of `scales` (coordinates are laid
+    /// out scale by scale).
+    scale_columns: Vec<usize>,
 }
 
 impl DiffusionEmbedding {
@@ -125,6 +128,14 @@ impl DiffusionEmbedding {
             })
             .collect();
         let dimension = columns.len();
+        let scale_columns: Vec<usize> = scales
+            .iter()
+            .map(|s| {
+                (1..k)
+                    .filter(|&i| i == 1 || (-values[i] * s.t).exp() >= NEGLIGIBLE)
+                    .count()
+            })
+            .collect();
         let mut coordinates = vec![0.0; n * dimension];
         for (c, &(i, f)) in columns.iter().enumerate() {
             let column = vectors.col(i);
@@ -148,7 +159,36 @@ impl DiffusionEmbedding {
             dimension,
             vertices: n,
             scales,
+            scale_columns,
         })
+    }
+
+    /// The embedding of the smallest t alone, unscaled: Ψ_t of eq. 4 for that one time, as
+    /// [`DiffusionEmbedding::new`] builds it from a single time. The local scale: a
+    /// stretched palm changes d_t there, while larger t average it away over the body.
+    pub fn finest_scale(&self) -> DiffusionEmbedding {
+        let finest = (0..self.scales.len())
+            .min_by(|&a, &b| self.scales[a].t.total_cmp(&self.scales[b].t))
+            .expect("an embedding has at least one time");
+        let start: usize = self.scale_columns[..finest].iter().sum();
+        let width = self.scale_columns[finest];
+        let scale = TimeScale {
+            weight: 1.0,
+            ..self.scales[finest]
+        };
+        let unscale = 1.0 / self.scales[finest].weight;
+        let coordinates = self
+            .coordinates
+            .chunks_exact(self.dimension.max(1))
+            .flat_map(|row| row[start..start + width].iter().map(move |c| c * unscale))
+            .collect();
+        DiffusionEmbedding {
+            coordinates,
+            dimension: width,
+            vertices: self.vertices,
+            scales: vec![scale],
+            scale_columns: vec![width],
+        }
     }
 
     /// Number of vertices.
@@ -303,6 +343,32 @@ mod tests {
             expected += d * d / (2.0 * s.rms_distance * s.rms_distance);
         }
         assert!((e.distance(0, 1) - expected.sqrt()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn finest_scale_is_the_single_time_embedding_of_the_smallest_t() {
+        let (values, vectors) = toy();
+        // Unsorted, and the largest time has a dropped term, so the column ranges differ.
+        let e = DiffusionEmbedding::from_parts(
+            &values,
+            vectors.as_ref(),
+            &DiffusionParams {
+                times: vec![5.0, 0.01, 0.5],
+            },
+        )
+        .unwrap();
+        let single = DiffusionEmbedding::from_parts(
+            &values,
+            vectors.as_ref(),
+            &DiffusionParams { times: vec![0.01] },
+        )
+        .unwrap();
+        let finest = e.finest_scale();
+        assert_eq!(finest.dimension(), single.dimension());
+        assert_eq!(finest.scales(), single.scales());
+        for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+            assert!((finest.distance(a, b) - single.distance(a, b)).abs() < 1e-14);
+        }
     }
 
     #[test]

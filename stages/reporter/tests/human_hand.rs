@@ -1,14 +1,19 @@
 //! Whole-chain check of local asymmetry (eq. 8, fig. 3) on a real mesh: `topology/human.off`
-//! with one hand stretched. The coarse search and GMDS find the reflection; its local
-//! asymmetry must stand out at the stretched hand (as fig. 3): the hand's median more than
-//! twice the body's, none of the most asymmetric vertices at the other hand, and nine in ten
-//! of them at the stretched hand in the L2 form. Runs in about
-//! 6 s on 2 cores; skips when the shared meshes are absent. With `DIFFSYM_REPORT_PICTURES`
-//! naming a folder it also leaves the heat map there as PNG and PLY, to look at.
+//! with one hand stretched, against the untouched mesh. The coarse search and GMDS find the
+//! reflection; its local asymmetry, in the metric of the smallest diffusion time, must stand
+//! out at the hands: nine in ten of the most asymmetric vertices there, the hands' median
+//! three times the body's and four times what it is on the untouched mesh.
+//!
+//! Both hands, not the stretched one alone: for an involution f, eq. 8 is invariant under f
+//! (substitute x' = f(y) in the maximum: asym(f(x)) = asym(x)), so a defect and its mirror
+//! image light up together and nothing intrinsic says which of the two is the deformed one.
+//! Runs in about 6 s on 2 cores; skips when the shared meshes are absent. With
+//! `DIFFSYM_REPORT_PICTURES` naming a folder it also leaves the heat map there as PNG and PLY,
+//! to look at.
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{GmdsParams, Surface, extend_to_vertices, refine};
-use diffsym_reporter::{MapImages, local_asymmetry, sample_diameter};
+use diffsym_reporter::{LocalAsymmetry, MapImages, local_asymmetry, sample_diameter};
 use diffsym_search::SymmetryKind;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
 use faer::Par;
@@ -73,47 +78,27 @@ fn stretch_hand(positions: &mut [[f64; 3]], side: f64) -> (usize, Vec<bool>) {
     (tip, inside)
 }
 
-#[test]
-fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
-    let Some(data) = diffsym_loader::shared_data_dir() else {
-        eprintln!("skipped: shared meshes not found (set DIFFSYM_DATA)");
-        return;
-    };
-    let path = data.join("topology/human.off");
-    if !path.is_file() {
-        eprintln!("skipped: {} is absent", path.display());
-        return;
+/// The reflection of one copy of the human and its local asymmetry on every vertex.
+struct Analysed {
+    distortion: f64,
+    /// Nearest vertex of each vertex's image.
+    image_vertex: Vec<usize>,
+    asymmetry: LocalAsymmetry,
+    triangles: Vec<[u32; 3]>,
+    positions: Vec<[f64; 3]>,
+}
+
+/// Loads `topology/human.off`, stretches its hand on `side` when asked, and runs the chain the
+/// pipeline runs: eigenbasis, coarse search (defaults), GMDS on the best reflection, the map
+/// carried to every vertex, local asymmetry in the smallest time's metric.
+fn analyse(path: &std::path::Path, stretch: bool) -> Analysed {
+    let mut mesh = diffsym_loader::load_mesh(path).unwrap();
+    if stretch {
+        stretch_hand(&mut mesh.positions, 1.0);
     }
-    let clock = std::time::Instant::now();
-    let mut mesh = diffsym_loader::load_mesh(&path).unwrap();
-    let original = mesh.positions.clone();
-    let (tip, _) = stretch_hand(&mut mesh.positions, 1.0);
-    // The other hand, found the same way on the untouched copy, for comparison.
-    let (other_tip, _) = stretch_hand(&mut original.clone(), -1.0);
-    // "At the hand": within twice the stretched radius of its tip, i.e. the hand with its
-    // wrist, where the blend to the unmoved arm changes lengths the most (measured: the peak
-    // sits there, 0.25 from the tip).
-    let near = |v: usize, t: usize| {
-        (0..3)
-            .map(|k| (original[v][k] - original[t][k]).powi(2))
-            .sum::<f64>()
-            .sqrt()
-            < 2.0 * HAND_RADIUS
-    };
     let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
     let basis = diffsym_eigensolver::solve(&operators, &Default::default(), Par::Seq).unwrap();
-    // The search's enumerated maps only. With the sign-flip seeds its best reflection is a
-    // different map (distortion 0.066 against 0.135) whose eq. 8 asymmetry is flat over the
-    // body and the stretched hand alike (median 0.022 both, global peak 0.17 elsewhere):
-    // whether that map leaves the hands unswapped or eq. 8 misses a stretch under a good
-    // map is open (README, "Pictures").
-    let params = CoarseParams {
-        sign_flips: diffsym_search::spectral::SignFlipParams {
-            kept: 0,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let params = CoarseParams::default();
     let coarse = coarse_symmetries(
         &mesh.positions,
         &mesh.triangles,
@@ -128,7 +113,7 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
         .symmetries
         .iter()
         .find(|s| s.kind == SymmetryKind::Reflection)
-        .expect("the search finds the reflection of the stretched human");
+        .expect("the search finds the reflection of the human");
     let surface = Surface::new(mesh.positions.len(), &mesh.triangles);
     let samples = coarse.sampling.points.clone();
     let initial: Vec<SurfacePoint> = reflection
@@ -146,7 +131,6 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
         Par::Seq,
     )
     .unwrap();
-    // The refined map carried to every vertex, as the pipeline does.
     let vertex_images = extend_to_vertices(
         &embedding,
         &mesh.positions,
@@ -156,10 +140,10 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
         Par::Seq,
     )
     .unwrap();
-    let normaliser = sample_diameter(&embedding, coarse.sampling.representatives());
-    let asymmetry_clock = std::time::Instant::now();
+    let local = embedding.finest_scale();
+    let normaliser = sample_diameter(&local, coarse.sampling.representatives());
     let asymmetry = local_asymmetry(
-        &embedding,
+        &local,
         MapImages {
             triangles: &mesh.triangles,
             samples: &samples,
@@ -170,56 +154,106 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
         Par::Seq,
     )
     .unwrap();
-    let asymmetry_seconds = asymmetry_clock.elapsed().as_secs_f64();
-    let n = mesh.positions.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| asymmetry.per_vertex[b].total_cmp(&asymmetry.per_vertex[a]));
-    let top = &order[..n / 100];
-    let in_stretched = top.iter().filter(|&&v| near(v, tip)).count();
-    let in_other = top.iter().filter(|&&v| near(v, other_tip)).count();
-    let median = |pick: &dyn Fn(usize) -> bool| {
-        let mut values: Vec<f64> = (0..n)
-            .filter(|&v| pick(v))
-            .map(|v| asymmetry.per_vertex[v])
-            .collect();
-        values.sort_by(f64::total_cmp);
-        values[values.len() / 2]
-    };
-    let hand_median = median(&|v| near(v, tip));
-    let body_median = median(&|v| !near(v, tip) && !near(v, other_tip));
-    println!(
-        "human, right hand stretched {STRETCH}x within {HAND_RADIUS}: reflection distortion {:.4}, \
-         {} samples; global asymmetry {:.4} at vertex {} (stretched hand: {}); top 1 % ({} vertices): \
-         {in_stretched} in the stretched hand, {in_other} in the other; median asymmetry hand {:.4} \
-         vs body {:.4}; eq. 8 took {asymmetry_seconds:.3} s, the whole test {:.1} s",
-        reflection.distortion,
-        samples.len(),
-        asymmetry.global,
-        asymmetry.worst_vertex,
-        near(asymmetry.worst_vertex as usize, tip),
-        top.len(),
-        hand_median,
-        body_median,
-        clock.elapsed().as_secs_f64()
-    );
-    let mut by_rms: Vec<usize> = (0..n).collect();
-    by_rms.sort_by(|&a, &b| asymmetry.per_vertex_rms[b].total_cmp(&asymmetry.per_vertex_rms[a]));
-    let rms_in_stretched = by_rms[..top.len()]
+    let image_vertex = vertex_images
         .iter()
-        .filter(|&&v| near(v, tip))
-        .count();
-    println!("L2 form: {rms_in_stretched} of the top 1 % in the stretched hand");
+        .map(|p| {
+            let corners = mesh.triangles[p.face as usize];
+            let heaviest = (0..3)
+                .max_by(|&a, &b| p.barycentric[a].total_cmp(&p.barycentric[b]))
+                .unwrap();
+            corners[heaviest] as usize
+        })
+        .collect();
+    Analysed {
+        distortion: reflection.distortion,
+        image_vertex,
+        asymmetry,
+        triangles: mesh.triangles,
+        positions: mesh.positions,
+    }
+}
+
+#[test]
+fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand_and_its_mirror() {
+    let Some(data) = diffsym_loader::shared_data_dir() else {
+        eprintln!("skipped: shared meshes not found (set DIFFSYM_DATA)");
+        return;
+    };
+    let path = data.join("topology/human.off");
+    if !path.is_file() {
+        eprintln!("skipped: {} is absent", path.display());
+        return;
+    }
+    let clock = std::time::Instant::now();
+    let original = diffsym_loader::load_mesh(&path).unwrap().positions;
+    // The tips of both hands, found on copies of the untouched mesh.
+    let (tip, _) = stretch_hand(&mut original.clone(), 1.0);
+    let (other_tip, _) = stretch_hand(&mut original.clone(), -1.0);
+    let distance = |a: usize, b: usize| {
+        (0..3)
+            .map(|k| (original[a][k] - original[b][k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    // "At a hand": within twice the stretched radius of its tip, the hand with its wrist,
+    // where the blend to the unmoved arm changes lengths the most.
+    let near = |v: usize, t: usize| distance(v, t) < 2.0 * HAND_RADIUS;
+    let stretched = analyse(&path, true);
+    let untouched = analyse(&path, false);
+    for (name, a) in [("stretched", &stretched), ("untouched", &untouched)] {
+        assert!(
+            near(a.image_vertex[tip], other_tip) && near(a.image_vertex[other_tip], tip),
+            "{name}: the reflection swaps the hands"
+        );
+    }
+    let n = original.len();
+    let median = |values: &[f64], pick: &dyn Fn(usize) -> bool| {
+        let mut picked: Vec<f64> = (0..n).filter(|&v| pick(v)).map(|v| values[v]).collect();
+        picked.sort_by(f64::total_cmp);
+        picked[picked.len() / 2]
+    };
+    let at_hands = |v: usize| near(v, tip) || near(v, other_tip);
+    let mut figures = Vec::new();
+    for (name, a) in [("stretched", &stretched), ("untouched", &untouched)] {
+        let rms = &a.asymmetry.per_vertex_rms;
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&x, &y| rms[y].total_cmp(&rms[x]));
+        let top = &order[..n / 100];
+        let figure = (
+            median(rms, &|v| near(v, tip)),
+            median(rms, &|v| near(v, other_tip)),
+            median(rms, &|v| !at_hands(v)),
+            top.iter().filter(|&&v| at_hands(v)).count(),
+        );
+        println!(
+            "{name}: reflection distortion {:.4}; L2 asymmetry median stretched-side hand {:.4}, \
+             other hand {:.4}, body {:.4}; top 1 % ({} vertices): {} at the hands; eq. 8's \
+             maximum: global {:.4} at vertex {}, median hands {:.4} body {:.4}",
+            a.distortion,
+            figure.0,
+            figure.1,
+            figure.2,
+            top.len(),
+            figure.3,
+            a.asymmetry.global,
+            a.asymmetry.worst_vertex,
+            median(&a.asymmetry.per_vertex, &at_hands),
+            median(&a.asymmetry.per_vertex, &|v| !at_hands(v)),
+        );
+        figures.push((figure, top.len()));
+    }
+    println!("both copies in {:.1} s", clock.elapsed().as_secs_f64());
     if let Some(folder) = std::env::var_os("DIFFSYM_REPORT_PICTURES") {
         let folder = std::path::PathBuf::from(folder);
-        let colours =
-            diffsym_reporter::colour::asymmetry_colours(&asymmetry.per_vertex, asymmetry.global);
+        let rms = &stretched.asymmetry.per_vertex_rms;
+        let peak = rms.iter().copied().fold(0.0, f64::max);
+        let colours = diffsym_reporter::colour::asymmetry_colours(rms, peak);
         let caption = [format!(
-            "local asymmetry (eq. 8) of the reflection, max {:.4} (deep blue)",
-            asymmetry.global
+            "local asymmetry (eq. 8, L2 form) of the reflection, max {peak:.4} (deep blue)"
         )];
         let image = diffsym_reporter::render::render_views(
-            &mesh.positions,
-            &mesh.triangles,
+            &stretched.positions,
+            &stretched.triangles,
             &colours,
             &caption,
             &Default::default(),
@@ -229,30 +263,34 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand() {
             .unwrap();
         diffsym_reporter::ply::write_coloured_ply(
             &folder.join("human-hand-asymmetry.ply"),
-            &mesh.positions,
-            &mesh.triangles,
+            &stretched.positions,
+            &stretched.triangles,
             &colours,
             "local asymmetry of the reflection",
         )
         .unwrap();
     }
-    // Measured with the pipeline's dense map (coarse-to-fine GMDS, every vertex placed by
-    // `extend_to_vertices`): the hand's median 0.331 against 0.120 on the body; of the 100 most
-    // asymmetric vertices 22 at the stretched hand and none at the other (eq. 8's maximum also
-    // rises wherever a few samples are placed badly: the global peak, 0.49, lies elsewhere),
-    // 95 of 100 in the L2 form. Unstretched, the hand's median is close to the body's.
+    // Measured: stretched, the L2 medians are 0.057 (stretched hand) and 0.052 (its mirror)
+    // against 0.012 on the body, and all 100 of the top 1 % lie at the hands; untouched, 0.006
+    // and 0.007 against 0.003, 66 of 100. Eq. 8's maximum over the samples stays flat (a few
+    // worst-placed samples set it for every vertex): median 0.09 at the hands, 0.11 on the body.
+    let ((hand, mirror, body, top_at_hands), top) = figures[0];
+    let ((hand_before, mirror_before, _, _), _) = figures[1];
     assert!(
-        hand_median > 2.0 * body_median,
-        "hand median {hand_median} against body {body_median}"
+        top_at_hands * 10 >= top * 9,
+        "{top_at_hands} of the top {top} at the hands"
     );
-    assert!(
-        in_other == 0,
-        "{in_other} of the {} most asymmetric vertices at the unstretched hand",
-        top.len()
-    );
-    assert!(
-        rms_in_stretched >= top.len() * 9 / 10,
-        "L2 form: {rms_in_stretched} of the top {} at the stretched hand",
-        top.len()
-    );
+    for (which, value, before) in [
+        ("stretched hand", hand, hand_before),
+        ("its mirror", mirror, mirror_before),
+    ] {
+        assert!(
+            value > 3.0 * body,
+            "{which}: median {value} against the body's {body}"
+        );
+        assert!(
+            value > 4.0 * before,
+            "{which}: median {value} against {before} on the untouched mesh"
+        );
+    }
 }
