@@ -3,9 +3,12 @@
 and checks what MeshLab and Blender rely on: a vertex element with float x, y, z and uchar
 red, green, blue; a face element whose vertex_indices lists are triangles within range; and
 the counts of the mesh the run kept (summary.json's report: `vertices`, `triangles`).
+With `--meshlab` each file is also opened by MeshLab's own reader (pymeshlab) and with
+`--blender` by Blender's (bpy, its PLY importer), and their vertex and face counts and vertex
+colours must agree with plyfile's.
 
-    pip install plyfile
-    python3 benches/reference/check_ply.py OUT
+    pip install plyfile            # and, for the two applications: pip install pymeshlab bpy
+    python3 benches/reference/check_ply.py OUT [--meshlab] [--blender]
 
 Prints one line per file and exits non-zero if any file fails. Not part of the build or the
 tests: the Rust side never needs Python.
@@ -75,13 +78,72 @@ def check(ply: Path):
     if distinct < 2:
         problems.append("every vertex has the same colour")
     read = f"{vertex.count} vertices, {face.count} faces, {distinct} distinct colours"
-    return problems, read
+    return problems, read, colours, face.count
+
+
+def srgb_to_linear(c):
+    """Blender keeps imported byte colours as linear floats."""
+    c = c / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def check_meshlab(ply: Path, colours, faces):
+    """Problems when MeshLab's reader disagrees with plyfile's on counts or colours."""
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.load_new_mesh(str(ply))
+    mesh = meshes.current_mesh()
+    if (mesh.vertex_number(), mesh.face_number()) != (len(colours), faces):
+        return [f"MeshLab reads {mesh.vertex_number()} vertices, {mesh.face_number()} faces"]
+    if not mesh.has_vertex_color():
+        return ["MeshLab reads no vertex colours"]
+    read = np.rint(mesh.vertex_color_matrix()[:, :3] * 255.0)
+    if np.abs(read - colours).max() > 0:
+        return [f"MeshLab's colours differ by up to {np.abs(read - colours).max():.0f} levels"]
+    return []
+
+
+def check_blender(ply: Path, colours, faces):
+    """Problems when Blender's PLY importer disagrees with plyfile's on counts or colours."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.ply_import(filepath=str(ply))
+    objects = bpy.context.selected_objects
+    if len(objects) != 1:
+        return [f"Blender imports {len(objects)} objects"]
+    mesh = objects[0].data
+    if (len(mesh.vertices), len(mesh.polygons)) != (len(colours), faces):
+        return [f"Blender reads {len(mesh.vertices)} vertices, {len(mesh.polygons)} faces"]
+    attributes = [a for a in mesh.color_attributes if a.domain == "POINT"]
+    if not attributes:
+        return ["Blender reads no per-vertex colour attribute"]
+    read = np.empty(len(colours) * 4)
+    attributes[0].data.foreach_get("color", read)
+    read = read.reshape(-1, 4)[:, :3]
+    error = np.abs(read - srgb_to_linear(colours.astype(float))).max()
+    if error > 1e-3:
+        return [f"Blender's colours differ from the file's by up to {error:.4f} (linear)"]
+    return []
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path, help="the --out folder of `diffsym run`")
+    parser.add_argument("--meshlab", action="store_true", help="also open with pymeshlab")
+    parser.add_argument("--blender", action="store_true", help="also open with bpy")
     args = parser.parse_args()
+    readers = ["plyfile"]
+    extra = []
+    if args.blender:
+        # Before pymeshlab: both bundle Embree, and bpy needs its own, newer one loaded first.
+        import bpy  # noqa: F401
+
+        extra.append(("Blender", check_blender))
+    if args.meshlab:
+        extra.append(("MeshLab", check_meshlab))
+    readers += [name for name, _ in extra]
     files = sorted(args.results.rglob("*.ply"))
     if not files:
         print(f"no .ply files under {args.results}", file=sys.stderr)
@@ -90,7 +152,9 @@ def main():
     for ply in files:
         name = ply.relative_to(args.results)
         try:
-            problems, counts = check(ply)
+            problems, counts, *read = check(ply)
+            for reader, check_with in extra if not problems else []:
+                problems += check_with(ply, *read)
         except Exception as e:  # an unreadable file is a failure, not a crash
             problems, counts = [f"cannot read: {e}"], ""
         if problems:
@@ -98,7 +162,7 @@ def main():
             print(f"FAIL {name}: {'; '.join(problems)}")
         else:
             print(f"ok   {name}: {counts}, float xyz + uchar rgb")
-    print(f"{len(files) - failed} of {len(files)} PLY files read correctly with plyfile")
+    print(f"{len(files) - failed} of {len(files)} PLY files read correctly with {', '.join(readers)}")
     return 1 if failed else 0
 
 
