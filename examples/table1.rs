@@ -485,6 +485,7 @@ impl Runner {
         let dense = diffsym_gmds::dense_map(
             &embedding,
             p.spectrum.basis.vectors.as_ref(),
+            &p.spectrum.operators.mass,
             &mesh.positions,
             &surface,
             sources,

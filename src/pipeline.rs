@@ -790,6 +790,7 @@ pub fn run_stream(
                 let map = diffsym_gmds::dense_map(
                     &embedding,
                     m.solved.spectrum.basis.vectors.as_ref(),
+                    &m.solved.spectrum.operators.mass,
                     &mesh.positions,
                     &surface,
                     sources,

@@ -101,6 +101,7 @@ fn gmds(c: &mut Criterion) {
                 b.iter(|| {
                     spectral_polish(
                         basis.vectors.as_ref(),
+                        &operators.mass,
                         &surface,
                         &sources,
                         &extended,

@@ -96,6 +96,7 @@ fn main() {
             let map = diffsym_gmds::dense_map(
                 &embedding,
                 basis.vectors.as_ref(),
+                &operators.mass,
                 &mesh.positions,
                 &surface,
                 sources,

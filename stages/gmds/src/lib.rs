@@ -910,13 +910,14 @@ pub struct DenseMap {
 
 /// Refines the sample images `initial` ([`refine`]), extends the result to every vertex
 /// ([`extend_to_vertices`]) and polishes that vertex map on the eigenbasis `eigenvectors`
-/// (n × k, A-orthonormal: [`spectral_polish`]).
+/// (n × k, orthonormal under the lumped mass `mass`: [`spectral_polish`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
 pub fn dense_map(
     embedding: &DiffusionEmbedding,
     eigenvectors: MatRef<'_, f64>,
+    mass: &[f64],
     positions: &[[f64; 3]],
     surface: &Surface,
     sources: &[u32],
@@ -939,6 +940,7 @@ pub fn dense_map(
     let samples = first;
     let polished = spectral_polish(
         eigenvectors,
+        mass,
         surface,
         sources,
         &extended,

@@ -30,11 +30,24 @@ pub struct SpectralParams {
     pub first: usize,
     /// Eigenfunctions added per round, up to all of the basis.
     pub step: usize,
+    /// Rounds on every vertex after the sample rounds, on the whole basis: C fitted to the
+    /// vertex map with the mass matrix (C = ΦᵀAΦ∘f, the basis being A-orthonormal), then
+    /// every vertex moved to the place nearest Φ(v) C (ZoomOut's step at a fixed size).
+    /// Measured (`diffsym run` + `diffsym eval`): 3 rounds took the TOSCA median d_C from
+    /// 0.0115 to 0.0109 and lowered 14 of the 15 kids' (kid12 +0.0003), for 0.25-0.5 s a map;
+    /// growing the basis again from 30 on every vertex, as ZoomOut does, gave 0.0102 for
+    /// 2.7 s a map, and pyFM's ZoomOut from the same maps (global nearest neighbours in 100
+    /// dimensions) 0.0075 for 15-130 s a mesh.
+    pub vertex_rounds: usize,
 }
 
 impl Default for SpectralParams {
     fn default() -> Self {
-        Self { first: 30, step: 5 }
+        Self {
+            first: 30,
+            step: 5,
+            vertex_rounds: 3,
+        }
     }
 }
 
@@ -89,6 +102,7 @@ impl Rows {
 /// sample's image between rounds, and places every vertex with the final C.
 pub fn spectral_polish(
     vectors: MatRef<'_, f64>,
+    mass: &[f64],
     surface: &Surface,
     sources: &[u32],
     initial: &[u32],
@@ -97,10 +111,11 @@ pub fn spectral_polish(
 ) -> Result<SpectralMap, GmdsError> {
     let clock = Instant::now();
     let (n, k) = (vectors.nrows(), vectors.ncols());
-    if initial.len() != n {
+    if initial.len() != n || mass.len() != n {
         return Err(GmdsError::BadInput(format!(
-            "{} image vertices for {n} vertices",
-            initial.len()
+            "{} image vertices and {} masses for {n} vertices",
+            initial.len(),
+            mass.len()
         )));
     }
     if let Some(&v) = sources.iter().chain(initial).find(|&&v| v as usize >= n) {
@@ -141,26 +156,45 @@ pub fn spectral_polish(
     };
     // Every vertex: from its own earlier image or its sample's new one, downhill.
     let owner = owners(surface, sources, n);
-    let mut image_vertex = vec![0u32; n];
-    let mut vertices = Vec::with_capacity(n);
-    let mut all_targets = Mat::<f64>::zeros(n, k);
-    matmul(
-        all_targets.as_mut(),
-        Accum::Replace,
-        vectors,
-        map.as_ref(),
-        1.0,
-        par,
-    );
+    let targets_of = |map: &Mat<f64>| {
+        let mut all = Mat::<f64>::zeros(n, k);
+        matmul(
+            all.as_mut(),
+            Accum::Replace,
+            vectors,
+            map.as_ref(),
+            1.0,
+            par,
+        );
+        all
+    };
+    let mut all_targets = targets_of(&map);
     let mut target = vec![0.0; k];
-    for v in 0..n {
+    let mut image_vertex: Vec<u32> = (0..n)
+        .map(|v| {
+            for (c, t) in target.iter_mut().enumerate() {
+                *t = all_targets[(v, c)];
+            }
+            let from_sample = owner[v].map_or(initial[v], |i| images[i as usize]);
+            let start = better_start(&rows, &target, initial[v], from_sample);
+            descend(&rows, surface, &target, start).0
+        })
+        .collect();
+    for _ in 0..params.vertex_rounds {
+        all_targets = targets_of(&fit_on_vertices(vectors, mass, &rows, &image_vertex, par)?);
+        rounds += 1;
+        for (v, image) in image_vertex.iter_mut().enumerate() {
+            for (c, t) in target.iter_mut().enumerate() {
+                *t = all_targets[(v, c)];
+            }
+            *image = descend(&rows, surface, &target, *image).0;
+        }
+    }
+    let mut vertices = Vec::with_capacity(n);
+    for (v, &vertex) in image_vertex.iter().enumerate() {
         for (c, t) in target.iter_mut().enumerate() {
             *t = all_targets[(v, c)];
         }
-        let from_sample = owner[v].map_or(initial[v], |i| images[i as usize]);
-        let start = better_start(&rows, &target, initial[v], from_sample);
-        let (vertex, _) = descend(&rows, surface, &target, start);
-        image_vertex[v] = vertex;
         vertices.push(
             closest_point(&rows, surface, &target, vertex)
                 .or_else(|| surface.vertex_point(vertex))
@@ -224,6 +258,41 @@ fn fit(
         .svd()
         .map_err(|e| GmdsError::BadInput(format!("functional map SVD failed: {e:?}")))?;
     let mut orthogonal = Mat::<f64>::zeros(size, size);
+    matmul(
+        orthogonal.as_mut(),
+        Accum::Replace,
+        svd.U(),
+        svd.V().transpose(),
+        1.0,
+        par,
+    );
+    Ok(orthogonal)
+}
+
+/// C = ΦᵀAΦ∘f on every vertex (the least-squares C of Φ C ≈ Φ∘f under the mass matrix, for
+/// an A-orthonormal basis), projected onto the orthogonal matrices as [`fit`] does.
+fn fit_on_vertices(
+    vectors: MatRef<'_, f64>,
+    mass: &[f64],
+    rows: &Rows,
+    images: &[u32],
+    par: Par,
+) -> Result<Mat<f64>, GmdsError> {
+    let (n, k) = (vectors.nrows(), vectors.ncols());
+    let weighted_images = Mat::from_fn(n, k, |v, c| mass[v] * rows.row(images[v], k)[c]);
+    let mut map = Mat::<f64>::zeros(k, k);
+    matmul(
+        map.as_mut(),
+        Accum::Replace,
+        vectors.transpose(),
+        weighted_images.as_ref(),
+        1.0,
+        par,
+    );
+    let svd = map
+        .svd()
+        .map_err(|e| GmdsError::BadInput(format!("functional map SVD failed: {e:?}")))?;
+    let mut orthogonal = Mat::<f64>::zeros(k, k);
     matmul(
         orthogonal.as_mut(),
         Accum::Replace,

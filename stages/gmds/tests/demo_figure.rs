@@ -18,6 +18,7 @@ struct Setup {
     surface: Surface,
     embedding: DiffusionEmbedding,
     eigenvectors: faer::Mat<f64>,
+    mass: Vec<f64>,
     sources: Vec<u32>,
     coarse_images: Vec<SurfacePoint>,
     cell_area: Vec<f64>,
@@ -68,6 +69,7 @@ fn setup() -> Setup {
         surface,
         embedding,
         eigenvectors: basis.vectors.clone(),
+        mass: operators.mass.clone(),
         sources,
         coarse_images,
         cell_area: coarse.sampling.cell_area.clone(),
@@ -257,6 +259,7 @@ fn the_spectral_polish_pulls_a_half_wrong_map_back_to_the_mirror() {
         .collect();
     let polished = diffsym_gmds::spectral_polish(
         s.eigenvectors.as_ref(),
+        &s.mass,
         &s.surface,
         &s.sources,
         &damaged,
@@ -288,6 +291,7 @@ fn the_spectral_polish_pulls_a_half_wrong_map_back_to_the_mirror() {
     // The mirror itself is a fixed point.
     let again = diffsym_gmds::spectral_polish(
         s.eigenvectors.as_ref(),
+        &s.mass,
         &s.surface,
         &s.sources,
         &s.mirror,
@@ -307,6 +311,7 @@ fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
     assert!(
         diffsym_gmds::spectral_polish(
             s.eigenvectors.as_ref(),
+            &s.mass,
             &s.surface,
             &s.sources,
             short,
@@ -319,6 +324,7 @@ fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
     assert!(
         diffsym_gmds::spectral_polish(
             s.eigenvectors.as_ref(),
+            &s.mass,
             &s.surface,
             &s.sources,
             &outside,
@@ -331,6 +337,7 @@ fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
     assert!(
         diffsym_gmds::spectral_polish(
             s.eigenvectors.as_ref(),
+            &s.mass,
             &s.surface,
             &s.sources[..10],
             &identity,

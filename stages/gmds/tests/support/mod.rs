@@ -117,6 +117,7 @@ pub fn evaluate(
         .collect();
     let polished = diffsym_gmds::spectral_polish(
         basis.vectors.as_ref(),
+        &operators.mass,
         &surface,
         &sources,
         &image_vertex,
