@@ -253,11 +253,15 @@ fn fit(
     // A near-isometry's functional map on an A-orthonormal basis is orthogonal: the nearest
     // orthogonal matrix (U Vᵀ of its SVD) keeps a region the samples got wrong from bending
     // the fit (measured: TOSCA median d_C 0.030 without, 0.022 with; horse1 0.080 → 0.049).
-    let map = llt.solve(rhs.as_ref());
+    nearest_orthogonal(llt.solve(rhs.as_ref()).as_ref(), par)
+}
+
+/// U Vᵀ of the SVD of `map`: the orthogonal matrix nearest it in the Frobenius norm.
+fn nearest_orthogonal(map: MatRef<'_, f64>, par: Par) -> Result<Mat<f64>, GmdsError> {
     let svd = map
         .svd()
         .map_err(|e| GmdsError::BadInput(format!("functional map SVD failed: {e:?}")))?;
-    let mut orthogonal = Mat::<f64>::zeros(size, size);
+    let mut orthogonal = Mat::<f64>::zeros(map.nrows(), map.ncols());
     matmul(
         orthogonal.as_mut(),
         Accum::Replace,
@@ -289,19 +293,7 @@ fn fit_on_vertices(
         1.0,
         par,
     );
-    let svd = map
-        .svd()
-        .map_err(|e| GmdsError::BadInput(format!("functional map SVD failed: {e:?}")))?;
-    let mut orthogonal = Mat::<f64>::zeros(k, k);
-    matmul(
-        orthogonal.as_mut(),
-        Accum::Replace,
-        svd.U(),
-        svd.V().transpose(),
-        1.0,
-        par,
-    );
-    Ok(orthogonal)
+    nearest_orthogonal(map.as_ref(), par)
 }
 
 /// Φ_S[:, :size] C.
