@@ -448,9 +448,10 @@ impl Runner {
                 })
                 .collect()
         };
-        // As the pipeline chooses: of the best few non-identity symmetries, the one whose
-        // screened map is nearest a functional isometry.
-        let mut chosen: Option<(&Symmetry, f64)> = None;
+        // As the pipeline chooses: the best few non-identity symmetries screened, the ones
+        // whose screened maps are nearest a functional isometry refined, and of those the one
+        // whose dense map is.
+        let mut screened: Vec<(&Symmetry, f64)> = Vec::new();
         for s in coarse
             .result
             .symmetries
@@ -469,11 +470,30 @@ impl Runner {
                 Par::Seq,
             )?
             .functional_residual;
-            if chosen.is_none_or(|(_, best)| residual < best) {
-                chosen = Some((s, residual));
+            screened.push((s, residual));
+        }
+        screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.id.cmp(&b.0.id)));
+        let mut chosen: Option<(&Symmetry, diffsym_gmds::DenseMap)> = None;
+        for &(s, _) in screened.iter().take(diffsym::pipeline::DEFAULT_REFINE) {
+            let dense = diffsym_gmds::dense_map(
+                &embedding,
+                p.spectrum.basis.vectors.as_ref(),
+                &p.spectrum.operators.mass,
+                &mesh.positions,
+                &surface,
+                sources,
+                &coarse_map(s)?,
+                &GmdsParams::default(),
+                Par::Seq,
+            )?;
+            if chosen
+                .as_ref()
+                .is_none_or(|(_, best)| dense.functional_residual < best.functional_residual)
+            {
+                chosen = Some((s, dense));
             }
         }
-        let (chosen, _) =
+        let (chosen, dense) =
             chosen.ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
         let coarse_images: Vec<u32> = coarse
             .sampling
@@ -481,18 +501,6 @@ impl Runner {
             .iter()
             .map(|&s| sources[chosen.dense_map[s as usize] as usize])
             .collect();
-        let initial = coarse_map(chosen)?;
-        let dense = diffsym_gmds::dense_map(
-            &embedding,
-            p.spectrum.basis.vectors.as_ref(),
-            &p.spectrum.operators.mass,
-            &mesh.positions,
-            &surface,
-            sources,
-            &initial,
-            &GmdsParams::default(),
-            Par::Seq,
-        )?;
         let gmds_seconds = clock.elapsed().as_secs_f64();
         let rank = chosen.id;
         let kind = chosen.kind.as_str();

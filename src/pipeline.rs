@@ -200,8 +200,8 @@ pub struct MeshSummary {
     pub eigenbasis: EigenbasisSummary,
     /// Approximate symmetries ranked by distortion, the identity first (eq. 11).
     pub symmetries: Vec<SymmetrySummary>,
-    /// Id of the symmetry whose dense map is `best.corr` (the refined one with the lowest
-    /// functional residual); none without dense maps.
+    /// Id of the symmetry whose dense map is `best.corr` (the refined one whose dense map has
+    /// the lowest functional residual); none without dense maps.
     #[serde(default)]
     pub best: Option<usize>,
     /// How the search went.
@@ -270,6 +270,9 @@ pub struct GmdsSummary {
     pub polish_seconds: f64,
     /// Fraction of vertices v with f(f(v)) within one ring of v.
     pub involution: f64,
+    /// The dense map's functional residual (every vertex, mass-weighted): `best` is the
+    /// refined symmetry with the lowest.
+    pub functional_residual: f64,
     /// Global asymmetry: the largest local asymmetry (eq. 8), in the diffusion metric of the
     /// run's smallest t, relative to the representatives' diameter in that metric.
     pub global_asymmetry: f64,
@@ -800,6 +803,14 @@ pub fn run_stream(
                 )?;
                 maps.push((*id, map));
             }
+            // The best map: the refined one nearest a functional isometry, measured again on
+            // the refined map (measured: kid05 0.194 → 0.024, no other of the 27 shared meshes
+            // changed by more than 0.0002).
+            maps.sort_by(|a, b| {
+                a.1.functional_residual
+                    .total_cmp(&b.1.functional_residual)
+                    .then(a.0.cmp(&b.0))
+            });
             let residuals = screened.iter().map(|(id, r, _)| (*id, *r)).collect();
             Ok::<_, StageError>(RefinedMesh {
                 symmetric: m,
@@ -1093,6 +1104,7 @@ fn analyse(
                 extension_seconds: map.extension_seconds,
                 polish_seconds: map.polish_seconds,
                 involution: map.involution,
+                functional_residual: map.functional_residual,
                 global_asymmetry: asymmetry.global,
                 worst_vertex: mesh.vertex_to_input[asymmetry.worst_vertex as usize],
                 rms_asymmetry_peak: asymmetry.per_vertex_rms.iter().copied().fold(0.0, f64::max),

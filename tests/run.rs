@@ -338,7 +338,14 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
         .iter()
         .find(|s| s["id"] == summary["best"])
         .expect("best is a refined symmetry");
-    assert!(refined.iter().all(|s| residual(s) >= residual(best)));
+    // best: the refined symmetry whose dense map is nearest a functional isometry.
+    let refined_residual = |s: &serde_json::Value| s["gmds"]["functional_residual"].as_f64();
+    assert!(refined_residual(best).is_some());
+    assert!(
+        refined
+            .iter()
+            .all(|s| refined_residual(s) >= refined_residual(best))
+    );
     assert_eq!(best["kind"], "reflection");
     let gmds = &best["gmds"];
     assert!(gmds["stress_after"].as_f64().unwrap() < gmds["stress_before"].as_f64().unwrap());

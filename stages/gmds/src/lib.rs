@@ -906,6 +906,12 @@ pub struct DenseMap {
     pub extension_seconds: f64,
     /// Seconds of the spectral polish of the vertex map ([`spectral_polish`]).
     pub polish_seconds: f64,
+    /// The vertex map's functional residual
+    /// ([`diffsym_search::spectral::functional_residual`] on its
+    /// [`diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS`] eigenfunctions, every vertex
+    /// weighted by its mass): the screen's measure, taken again after refinement, when it is
+    /// a measurement of the map itself rather than of its coarse level.
+    pub functional_residual: f64,
 }
 
 /// Refines the sample images `initial` ([`refine`]), extends the result to every vertex
@@ -949,6 +955,15 @@ pub fn dense_map(
     )?;
     let (vertices, image_vertex) = (polished.vertices, polished.image_vertex);
     let involution = involution_fraction(surface, &image_vertex);
+    let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+    let functional_residual = diffsym_search::spectral::functional_residual(
+        eigenvectors,
+        &every,
+        &image_vertex,
+        mass,
+        diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+    )
+    .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     tracing::debug!(
         vertices = vertices.len(),
         involution,
@@ -962,6 +977,7 @@ pub fn dense_map(
         involution,
         extension_seconds,
         polish_seconds: polished.seconds,
+        functional_residual,
     })
 }
 
