@@ -1049,6 +1049,7 @@ fn analyse(
     // Local asymmetry in the finest scale's metric: coarser times average a local defect away
     // over the body (measured on a stretched hand: README, "Pictures").
     let local = embedding.finest_scale();
+    let asymmetry_time = local.scales()[0].t;
     let normaliser = diffsym_reporter::sample_diameter(&local, sampling.representatives());
     let mut refined = Vec::new();
     let mut asymmetries = Vec::new();
@@ -1108,7 +1109,7 @@ fn analyse(
                 global_asymmetry: asymmetry.global,
                 worst_vertex: mesh.vertex_to_input[asymmetry.worst_vertex as usize],
                 rms_asymmetry_peak: asymmetry.per_vertex_rms.iter().copied().fold(0.0, f64::max),
-                asymmetry_time: local.scales()[0].t,
+                asymmetry_time,
             },
             plane,
         });
@@ -1147,7 +1148,7 @@ fn analyse(
                 embedding,
                 &sampling.points,
                 symmetry,
-                local.scales()[0].t,
+                asymmetry_time,
             )
             .map_err(|e| e.to_string())?,
         );

@@ -118,24 +118,19 @@ impl DiffusionEmbedding {
         // Coordinates (scale, eigenpair) with their factors; terms whose e^{-λ_i t} is below
         // NEGLIGIBLE are left out (at large t most are), which changes no distance by more
         // than that relative weight and keeps the dot products short.
-        let columns: Vec<(usize, f64)> = scales
-            .iter()
-            .flat_map(|s| {
-                (1..k)
-                    .map(move |i| (i, (-values[i] * s.t).exp()))
-                    .filter(|&(i, decay)| i == 1 || decay >= NEGLIGIBLE)
-                    .map(move |(i, decay)| (i, s.weight * decay))
-            })
-            .collect();
-        let dimension = columns.len();
-        let scale_columns: Vec<usize> = scales
+        let per_scale: Vec<Vec<(usize, f64)>> = scales
             .iter()
             .map(|s| {
                 (1..k)
-                    .filter(|&i| i == 1 || (-values[i] * s.t).exp() >= NEGLIGIBLE)
-                    .count()
+                    .map(|i| (i, (-values[i] * s.t).exp()))
+                    .filter(|&(i, decay)| i == 1 || decay >= NEGLIGIBLE)
+                    .map(|(i, decay)| (i, s.weight * decay))
+                    .collect()
             })
             .collect();
+        let scale_columns: Vec<usize> = per_scale.iter().map(Vec::len).collect();
+        let columns: Vec<(usize, f64)> = per_scale.into_iter().flatten().collect();
+        let dimension = columns.len();
         let mut coordinates = vec![0.0; n * dimension];
         for (c, &(i, f)) in columns.iter().enumerate() {
             let column = vectors.col(i);

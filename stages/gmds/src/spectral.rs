@@ -170,11 +170,14 @@ pub fn spectral_polish(
     };
     let mut all_targets = targets_of(&map);
     let mut target = vec![0.0; k];
+    let load = |target: &mut [f64], all: &Mat<f64>, v: usize| {
+        for (c, t) in target.iter_mut().enumerate() {
+            *t = all[(v, c)];
+        }
+    };
     let mut image_vertex: Vec<u32> = (0..n)
         .map(|v| {
-            for (c, t) in target.iter_mut().enumerate() {
-                *t = all_targets[(v, c)];
-            }
+            load(&mut target, &all_targets, v);
             let from_sample = owner[v].map_or(initial[v], |i| images[i as usize]);
             let start = better_start(&rows, &target, initial[v], from_sample);
             descend(&rows, surface, &target, start).0
@@ -184,17 +187,13 @@ pub fn spectral_polish(
         all_targets = targets_of(&fit_on_vertices(vectors, mass, &rows, &image_vertex, par)?);
         rounds += 1;
         for (v, image) in image_vertex.iter_mut().enumerate() {
-            for (c, t) in target.iter_mut().enumerate() {
-                *t = all_targets[(v, c)];
-            }
+            load(&mut target, &all_targets, v);
             *image = descend(&rows, surface, &target, *image).0;
         }
     }
     let mut vertices = Vec::with_capacity(n);
     for (v, &vertex) in image_vertex.iter().enumerate() {
-        for (c, t) in target.iter_mut().enumerate() {
-            *t = all_targets[(v, c)];
-        }
+        load(&mut target, &all_targets, v);
         vertices.push(
             closest_point(&rows, surface, &target, vertex)
                 .or_else(|| surface.vertex_point(vertex))

@@ -24,11 +24,9 @@ const HAND_RADIUS: f64 = 0.16;
 /// How much the hand is stretched about its centre.
 const STRETCH: f64 = 1.6;
 
-/// Stretches the hand whose tip is the vertex farthest along `side` (+1 or −1) of the
-/// mesh's middle principal axis (the arm span of a standing figure): vertices within
-/// [`HAND_RADIUS`] of the tip move away from the region's centroid by up to [`STRETCH`],
-/// blended smoothly to nothing at the rim. Returns the tip and the moved vertices' flags.
-fn stretch_hand(positions: &mut [[f64; 3]], side: f64) -> (usize, Vec<bool>) {
+/// The tip of a hand: the vertex farthest along `side` (+1 or −1) of the mesh's middle
+/// principal axis (the arm span of a standing figure).
+fn hand_tip(positions: &[[f64; 3]], side: f64) -> usize {
     let n = positions.len() as f64;
     let centre: [f64; 3] = std::array::from_fn(|k| positions.iter().map(|p| p[k]).sum::<f64>() / n);
     let covariance = faer::Mat::from_fn(3, 3, |r, c| {
@@ -41,9 +39,16 @@ fn stretch_hand(positions: &mut [[f64; 3]], side: f64) -> (usize, Vec<bool>) {
     let eigen = covariance.self_adjoint_eigen(faer::Side::Lower).unwrap();
     let span = [eigen.U()[(0, 1)], eigen.U()[(1, 1)], eigen.U()[(2, 1)]];
     let along = |p: &[f64; 3]| side * (0..3).map(|k| (p[k] - centre[k]) * span[k]).sum::<f64>();
-    let tip = (0..positions.len())
+    (0..positions.len())
         .max_by(|&a, &b| along(&positions[a]).total_cmp(&along(&positions[b])))
-        .unwrap();
+        .unwrap()
+}
+
+/// Stretches the hand at [`hand_tip`] on `side`: vertices within [`HAND_RADIUS`] of the tip
+/// move away from the region's centroid by up to [`STRETCH`], blended smoothly to nothing at
+/// the rim.
+fn stretch_hand(positions: &mut [[f64; 3]], side: f64) {
+    let tip = hand_tip(positions, side);
     let tip_at = positions[tip];
     let distance = |p: &[f64; 3]| {
         (0..3)
@@ -75,7 +80,6 @@ fn stretch_hand(positions: &mut [[f64; 3]], side: f64) -> (usize, Vec<bool>) {
             }
         }
     }
-    (tip, inside)
 }
 
 /// The reflection of one copy of the human and its local asymmetry on every vertex.
@@ -186,9 +190,9 @@ fn asymmetry_of_the_reflection_peaks_at_the_stretched_hand_and_its_mirror() {
     }
     let clock = std::time::Instant::now();
     let original = diffsym_loader::load_mesh(&path).unwrap().positions;
-    // The tips of both hands, found on copies of the untouched mesh.
-    let (tip, _) = stretch_hand(&mut original.clone(), 1.0);
-    let (other_tip, _) = stretch_hand(&mut original.clone(), -1.0);
+    // The tips of both hands, on the untouched mesh.
+    let tip = hand_tip(&original, 1.0);
+    let other_tip = hand_tip(&original, -1.0);
     let distance = |a: usize, b: usize| {
         (0..3)
             .map(|k| (original[a][k] - original[b][k]).powi(2))
