@@ -13,9 +13,9 @@
 //! ways, each scored by d_C (eq. 23, heat-method geodesics):
 //! * `coarse`: each vertex goes to the image of its nearest dense sample under the coarse map,
 //!   nearest in the search's own metric: no other metric enters.
-//! * `gmds`: the coarse map's sample images refined by GMDS and extended to every vertex. GMDS
-//!   measures with the diffusion embedding whichever metric found the coarse map, so the
-//!   geodesic `gmds` row is "geodesic coarse start, diffusion refinement".
+//! * `gmds`: the coarse map's sample images refined by GMDS in the same metric (geodesic:
+//!   distances between surface points interpolated from their corners' heat-method rows, as
+//!   the original GMDS does) and extended to every vertex.
 //!
 //! Fig. 4: the reflection plane fitted (PCA of the midpoints) to each map's (vertex, image)
 //! pairs. Its error is its angle to the plane fitted to the ground-truth pairs of the same
@@ -37,7 +37,7 @@ use clap::Parser;
 use diffsym::cache::EigenbasisCache;
 use diffsym::spectrum::{Spectrum, SpectrumError, compute_spectrum};
 use diffsym_distance::{
-    DiffusionEmbedding, DiffusionParams, DistanceError, MetricKind, SurfacePoint,
+    DiffusionEmbedding, DiffusionParams, DistanceError, Metric, MetricKind, SurfacePoint,
 };
 use diffsym_eigensolver::EigenParams;
 use diffsym_evaluation::EvaluationError;
@@ -435,7 +435,20 @@ impl Runner {
         )?;
         let coarse_seconds = clock.elapsed().as_secs_f64();
         let clock = Instant::now();
-        let sources = &coarse.sampling.points;
+        let diffsym_search::coarse::Coarse {
+            cache,
+            sampling,
+            distances,
+            result,
+            ..
+        } = coarse;
+        // GMDS measures in the search's metric: under geodesics with corner distances
+        // interpolated from the heat method's rows, the samples' distances as targets.
+        let heat = match cache.into_metric() {
+            Metric::Geodesic(heat) => Some(heat),
+            Metric::Diffusion(_) => None,
+        };
+        let sources = &sampling.points;
         let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
         let embedding = DiffusionEmbedding::new(&p.spectrum.basis, &params.diffusion)?;
         let coarse_map = |s: &Symmetry| -> Result<Vec<SurfacePoint>, Table1Error> {
@@ -452,8 +465,7 @@ impl Runner {
         // whose screened maps are nearest a functional isometry refined, and of those the one
         // whose dense map is.
         let mut screened: Vec<(&Symmetry, f64)> = Vec::new();
-        for s in coarse
-            .result
+        for s in result
             .symmetries
             .iter()
             .skip(1)
@@ -464,7 +476,7 @@ impl Runner {
                 p.spectrum.basis.vectors.as_ref(),
                 &surface,
                 sources,
-                &coarse.sampling.cell_area,
+                &sampling.cell_area,
                 &coarse_map(s)?,
                 &GmdsParams::default(),
                 Par::Seq,
@@ -475,8 +487,16 @@ impl Runner {
         screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.id.cmp(&b.0.id)));
         let mut chosen: Option<(&Symmetry, diffsym_gmds::DenseMap)> = None;
         for &(s, _) in screened.iter().take(diffsym::pipeline::DEFAULT_REFINE) {
+            let mut corners = heat.as_deref().map(diffsym_gmds::CornerDistances::new);
+            let geodesic = corners
+                .as_mut()
+                .map(|corners| diffsym_gmds::GeodesicSamples {
+                    corners,
+                    targets: &distances,
+                });
             let dense = diffsym_gmds::dense_map(
                 &embedding,
+                geodesic,
                 p.spectrum.basis.vectors.as_ref(),
                 &p.spectrum.operators.mass,
                 &mesh.positions,
@@ -495,8 +515,7 @@ impl Runner {
         }
         let (chosen, dense) =
             chosen.ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
-        let coarse_images: Vec<u32> = coarse
-            .sampling
+        let coarse_images: Vec<u32> = sampling
             .nearest
             .iter()
             .map(|&s| sources[chosen.dense_map[s as usize] as usize])

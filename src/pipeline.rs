@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use diffsym_distance::{
-    DiffusionEmbedding, DistanceCache, DistanceMatrix, MetricKind, SurfacePoint,
+    DiffusionEmbedding, DistanceCache, DistanceMatrix, Metric, MetricKind, SurfacePoint,
 };
 use diffsym_eigensolver::EigenParams;
 use diffsym_gmds::{DenseMap, GmdsParams};
@@ -411,8 +411,8 @@ struct SampledMesh {
 
 struct MatchedMesh {
     solved: SolvedMesh,
-    /// The distance stage's embedding under the diffusion metric (None under geodesics).
-    embedding: Option<DiffusionEmbedding>,
+    /// The distance stage's metric, for GMDS.
+    metric: Metric,
     sampling: Sampling,
     distances: DistanceMatrix,
     candidates: Candidates,
@@ -421,7 +421,10 @@ struct MatchedMesh {
 struct SymmetricMesh {
     solved: SolvedMesh,
     /// As in [`MatchedMesh`], until the gmds stage takes it.
-    embedding: Option<DiffusionEmbedding>,
+    metric: Option<Metric>,
+    /// The dense samples' distances, until the gmds stage takes them (its targets under
+    /// geodesics).
+    distances: Option<DistanceMatrix>,
     sampling: Sampling,
     result: SearchResult,
     /// The sampled symmetry space of each of [`ReportOptions::space`] (with its parameters),
@@ -688,7 +691,7 @@ pub fn run_stream(
                 diffsym_matcher::candidates(&distances, &sampling, &options.coarse.matcher);
             Ok::<_, StageError>(MatchedMesh {
                 solved,
-                embedding: cache.into_embedding(),
+                metric: cache.into_metric(),
                 sampling,
                 distances,
                 candidates,
@@ -735,21 +738,28 @@ pub fn run_stream(
                 .collect();
             Ok::<_, StageError>(SymmetricMesh {
                 solved: m.solved,
-                embedding: m.embedding,
+                metric: Some(m.metric),
+                distances: Some(m.distances),
                 sampling: m.sampling,
                 result,
                 spaces,
             })
         })
         .stage(stage("gmds", 1), |mut m: SymmetricMesh| {
-            // GMDS measures with the diffusion embedding: the distance stage's, or, under
-            // geodesics, one made here.
-            let embedding = match m.embedding.take() {
-                Some(embedding) => embedding,
-                None => {
-                    DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?
-                }
+            // The screen, the extension to every vertex and the reporter measure with the
+            // diffusion embedding: the distance stage's, or, under geodesics, one made here,
+            // where GMDS on the samples measures with the geodesics themselves.
+            let (embedding, geodesic) = match m.metric.take() {
+                Some(Metric::Diffusion(embedding)) => (embedding, None),
+                other => (
+                    DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?,
+                    match other {
+                        Some(Metric::Geodesic(heat)) => Some(heat),
+                        _ => None,
+                    },
+                ),
             };
+            let targets = m.distances.take();
             let mesh = &m.solved.mesh;
             let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
             let sources = &m.sampling.points;
@@ -790,8 +800,14 @@ pub fn run_stream(
             screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             let mut maps = Vec::new();
             for (id, _, initial) in screened.iter().take(options.refine) {
+                let mut corners = geodesic.as_deref().map(diffsym_gmds::CornerDistances::new);
+                let geodesic = corners
+                    .as_mut()
+                    .zip(targets.as_ref())
+                    .map(|(corners, targets)| diffsym_gmds::GeodesicSamples { corners, targets });
                 let map = diffsym_gmds::dense_map(
                     &embedding,
+                    geodesic,
                     m.solved.spectrum.basis.vectors.as_ref(),
                     &m.solved.spectrum.operators.mass,
                     &mesh.positions,

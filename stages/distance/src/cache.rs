@@ -79,17 +79,20 @@ impl DistanceMatrix {
     }
 }
 
-/// The metric behind a cache.
+/// A mesh's metric: what a cache measures with, and what [`DistanceCache::into_metric`]
+/// hands on once the cache is done.
 #[derive(Debug)]
-enum Backend {
+pub enum Metric {
+    /// The diffusion embedding (eq. 4).
     Diffusion(DiffusionEmbedding),
+    /// Heat-method geodesics.
     Geodesic(Box<HeatGeodesic>),
 }
 
 /// Distances of one mesh in one metric, rows memoised within a memory bound.
 #[derive(Debug)]
 pub struct DistanceCache {
-    backend: Backend,
+    backend: Metric,
     rows: HashMap<u32, Arc<[f64]>>,
     order: VecDeque<u32>,
     capacity_rows: usize,
@@ -100,16 +103,16 @@ impl DistanceCache {
     /// A cache over the diffusion metric (eq. 4).
     pub fn diffusion(embedding: DiffusionEmbedding, params: &CacheParams) -> Self {
         let n = embedding.len();
-        Self::with_backend(Backend::Diffusion(embedding), n, params)
+        Self::with_backend(Metric::Diffusion(embedding), n, params)
     }
 
     /// A cache over heat-method geodesic distances.
     pub fn geodesic(geodesic: HeatGeodesic, params: &CacheParams) -> Self {
         let n = geodesic.len();
-        Self::with_backend(Backend::Geodesic(Box::new(geodesic)), n, params)
+        Self::with_backend(Metric::Geodesic(Box::new(geodesic)), n, params)
     }
 
-    fn with_backend(backend: Backend, n: usize, params: &CacheParams) -> Self {
+    fn with_backend(backend: Metric, n: usize, params: &CacheParams) -> Self {
         let row_bytes = (n * std::mem::size_of::<f64>()).max(1);
         Self {
             backend,
@@ -123,16 +126,16 @@ impl DistanceCache {
     /// Which metric this is.
     pub fn kind(&self) -> MetricKind {
         match self.backend {
-            Backend::Diffusion(_) => MetricKind::Diffusion,
-            Backend::Geodesic(_) => MetricKind::Geodesic,
+            Metric::Diffusion(_) => MetricKind::Diffusion,
+            Metric::Geodesic(_) => MetricKind::Geodesic,
         }
     }
 
     /// Number of vertices.
     pub fn len(&self) -> usize {
         match &self.backend {
-            Backend::Diffusion(e) => e.len(),
-            Backend::Geodesic(g) => g.len(),
+            Metric::Diffusion(e) => e.len(),
+            Metric::Geodesic(g) => g.len(),
         }
     }
 
@@ -144,24 +147,21 @@ impl DistanceCache {
     /// The diffusion embedding, when this is the diffusion metric.
     pub fn embedding(&self) -> Option<&DiffusionEmbedding> {
         match &self.backend {
-            Backend::Diffusion(e) => Some(e),
-            Backend::Geodesic(_) => None,
+            Metric::Diffusion(e) => Some(e),
+            Metric::Geodesic(_) => None,
         }
     }
 
-    /// The diffusion embedding, when this is the diffusion metric, the memoised rows
-    /// dropped: for a later stage that measures with it (GMDS) after the cache is done.
-    pub fn into_embedding(self) -> Option<DiffusionEmbedding> {
-        match self.backend {
-            Backend::Diffusion(e) => Some(e),
-            Backend::Geodesic(_) => None,
-        }
+    /// The metric itself, the memoised rows dropped: for a later stage that measures with it
+    /// (GMDS) after the cache is done.
+    pub fn into_metric(self) -> Metric {
+        self.backend
     }
 
     /// True when [`DistanceCache::distance`] is cheap without rows (the diffusion metric),
     /// so algorithms may query pairs freely instead of asking for rows.
     pub fn has_direct_pairs(&self) -> bool {
-        matches!(self.backend, Backend::Diffusion(_))
+        matches!(self.backend, Metric::Diffusion(_))
     }
 
     /// How many rows the memory bound holds.
@@ -178,7 +178,7 @@ impl DistanceCache {
     /// either vertex, else the row of `a` is computed and kept.
     pub fn distance(&mut self, a: u32, b: u32) -> f64 {
         self.stats.pair_queries += 1;
-        if let Backend::Diffusion(e) = &self.backend {
+        if let Metric::Diffusion(e) = &self.backend {
             return e.distance(a, b);
         }
         if let Some(row) = self.rows.get(&a) {
@@ -208,7 +208,7 @@ impl DistanceCache {
         self.stats.hits += sources.len() - missing.len();
         self.stats.misses += missing.len();
         let computed: Vec<Arc<[f64]>> = match &self.backend {
-            Backend::Diffusion(e) => missing
+            Metric::Diffusion(e) => missing
                 .iter()
                 .map(|&s| {
                     let mut row = vec![0.0; e.len()];
@@ -216,7 +216,7 @@ impl DistanceCache {
                     Arc::from(row)
                 })
                 .collect(),
-            Backend::Geodesic(g) => g.distances(&missing).into_iter().map(Arc::from).collect(),
+            Metric::Geodesic(g) => g.distances(&missing).into_iter().map(Arc::from).collect(),
         };
         let mut fresh: HashMap<u32, Arc<[f64]>> = missing.iter().copied().zip(computed).collect();
         let out: Vec<Arc<[f64]>> = sources
@@ -241,7 +241,7 @@ impl DistanceCache {
     pub fn matrix(&mut self, points: &[u32]) -> DistanceMatrix {
         let n = points.len();
         let mut values = vec![0.0; n * n];
-        if let Backend::Diffusion(e) = &self.backend {
+        if let Metric::Diffusion(e) = &self.backend {
             for i in 0..n {
                 for j in i + 1..n {
                     let d = e.distance(points[i], points[j]);

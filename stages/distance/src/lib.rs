@@ -20,7 +20,7 @@ pub mod cache;
 pub mod diffusion;
 pub mod geodesic;
 
-pub use cache::{CacheParams, CacheStats, DistanceCache, DistanceMatrix};
+pub use cache::{CacheParams, CacheStats, DistanceCache, DistanceMatrix, Metric};
 pub use diffusion::{DiffusionEmbedding, DiffusionParams, TimeScale};
 pub use geodesic::{HeatGeodesic, HeatParams};
 

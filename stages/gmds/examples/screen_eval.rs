@@ -95,6 +95,7 @@ fn main() {
             .unwrap();
             let map = diffsym_gmds::dense_map(
                 &embedding,
+                None,
                 basis.vectors.as_ref(),
                 &operators.mass,
                 &mesh.positions,

@@ -18,8 +18,10 @@
 
 use std::time::Instant;
 
+pub mod geodesic;
 pub mod spectral;
 
+pub use geodesic::{CornerDistances, GeodesicSamples, refine_geodesic};
 pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
@@ -914,14 +916,16 @@ pub struct DenseMap {
     pub functional_residual: f64,
 }
 
-/// Refines the sample images `initial` ([`refine`]), extends the result to every vertex
-/// ([`extend_to_vertices`]) and polishes that vertex map on the eigenbasis `eigenvectors`
-/// (n × k, orthonormal under the lumped mass `mass`: [`spectral_polish`]).
+/// Refines the sample images `initial` ([`refine`] in `embedding`, or [`refine_geodesic`]
+/// when `geodesic` is given), extends the result to every vertex ([`extend_to_vertices`], in
+/// `embedding`) and polishes that vertex map on the eigenbasis `eigenvectors` (n × k,
+/// orthonormal under the lumped mass `mass`: [`spectral_polish`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
 pub fn dense_map(
     embedding: &DiffusionEmbedding,
+    geodesic: Option<GeodesicSamples<'_, '_>>,
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
     positions: &[[f64; 3]],
@@ -931,7 +935,37 @@ pub fn dense_map(
     params: &GmdsParams,
     par: Par,
 ) -> Result<DenseMap, GmdsError> {
-    let first = refine(embedding, surface, sources, initial, params, par)?;
+    let first = match geodesic {
+        Some(g) => refine_geodesic(g.corners, g.targets, surface, sources, initial, params)?,
+        None => refine(embedding, surface, sources, initial, params, par)?,
+    };
+    extend_and_polish(
+        first,
+        embedding,
+        eigenvectors,
+        mass,
+        positions,
+        surface,
+        sources,
+        par,
+    )
+}
+
+/// The second half of [`dense_map`], from refined samples: the extension to every vertex in
+/// `embedding` and the spectral polish.
+// Every argument is a different piece of one mesh's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
+fn extend_and_polish(
+    first: Refined,
+    embedding: &DiffusionEmbedding,
+    eigenvectors: MatRef<'_, f64>,
+    mass: &[f64],
+    positions: &[[f64; 3]],
+    surface: &Surface,
+    sources: &[u32],
+    par: Par,
+) -> Result<DenseMap, GmdsError> {
     let clock = Instant::now();
     let extend = |images: &[SurfacePoint]| -> Result<Vec<u32>, GmdsError> {
         Ok(

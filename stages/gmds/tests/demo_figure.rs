@@ -2,10 +2,12 @@
 //! nearer the true mirror images than the coarse map it starts from, lowers the stress, and
 //! keeps every point on the surface.
 
-use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_distance::{
+    CacheParams, DiffusionEmbedding, DistanceCache, HeatGeodesic, HeatParams, SurfacePoint,
+};
 use diffsym_gmds::{
-    GmdsParams, StressNorm, Surface, extend_to_vertices, involution_fraction, nearest_vertex,
-    refine,
+    CornerDistances, GmdsParams, Refined, StressNorm, Surface, extend_to_vertices,
+    involution_fraction, nearest_vertex, refine, refine_geodesic,
 };
 use diffsym_sampler::SamplingParams;
 use diffsym_search::SymmetryKind;
@@ -156,6 +158,74 @@ fn gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
     assert!(after < 0.1 * before, "{before} -> {after}");
     assert!(after < 0.002, "{after}");
     assert!(refined.iterations >= 1 && refined.iterations <= GmdsParams::default().max_iterations);
+}
+
+/// GMDS in the geodesic metric on the setup's samples from `initial`: its heat-method
+/// geodesics, the samples' distances as targets.
+fn refine_geodesic_from(s: &Setup, initial: &[SurfacePoint], params: &GmdsParams) -> Refined {
+    let triangles = s.surface.triangles();
+    let operators = diffsym_laplacian::assemble(&s.positions, triangles).unwrap();
+    let heat = || {
+        HeatGeodesic::new(
+            &s.positions,
+            triangles,
+            &operators,
+            &HeatParams::default(),
+            Par::Seq,
+        )
+        .unwrap()
+    };
+    // The targets as the pipeline makes them (symmetrised rows of the samples).
+    let targets = DistanceCache::geodesic(heat(), &CacheParams::default()).matrix(&s.sources);
+    let heat = heat();
+    let mut corners = CornerDistances::new(&heat);
+    let refined = refine_geodesic(
+        &mut corners,
+        &targets,
+        &s.surface,
+        &s.sources,
+        initial,
+        params,
+    )
+    .unwrap();
+    eprintln!("{} heat solves", corners.solves());
+    refined
+}
+
+#[test]
+fn geodesic_gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
+    let s = setup();
+    let refined = refine_geodesic_from(&s, &s.coarse_images, &GmdsParams::default());
+    on_surface(&s, &refined.images);
+    let before = mirror_error(&s, &s.coarse_images);
+    let after = mirror_error(&s, &refined.images);
+    eprintln!(
+        "geodesic: mirror error {before:.4} -> {after:.4} sqrt(area); stress {:.3e} -> {:.3e}; max {:.4} -> {:.4}; {} sweeps, {:.2} s",
+        refined.stress_before,
+        refined.stress_after,
+        refined.max_before,
+        refined.max_after,
+        refined.iterations,
+        refined.seconds
+    );
+    // Measured: 0.021 → 0.0037 √area, stress 2.7e-3 → 1.5e-4, 17 sweeps (the diffusion
+    // metric's exact interpolation gets 0.0010; corner distances interpolate bilinearly).
+    assert!(refined.stress_after < 0.1 * refined.stress_before);
+    assert!(after < 0.25 * before, "{before} -> {after}");
+    let linf = refine_geodesic_from(
+        &s,
+        &s.coarse_images,
+        &GmdsParams {
+            norm: StressNorm::Linf,
+            ..Default::default()
+        },
+    );
+    on_surface(&s, &linf.images);
+    eprintln!(
+        "geodesic L-inf: max {:.4} -> {:.4}",
+        linf.max_before, linf.max_after
+    );
+    assert!(linf.max_after <= refined.max_after + 1e-12);
 }
 
 #[test]
