@@ -428,6 +428,47 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     assert!(d_c < 0.02, "d_C {d_c}: {scored}");
 }
 
+#[test]
+fn a_geodesic_run_refines_in_the_geodesic_metric_and_finds_the_null_pose_reflection() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .args(["run", "--no-cache", "--metric", "geodesic", "--out"])
+        .arg(out.path())
+        .arg("--data")
+        .arg(&data)
+        .arg(data.join("shrec16/kid00.off"))
+        .output()
+        .unwrap();
+    assert_succeeded(&output);
+    let summary = read_summary(&out.path().join("kid00.off"));
+    let best = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == summary["best"])
+        .expect("a best symmetry");
+    assert_eq!(best["kind"], "reflection");
+    // The stress is measured in the run's metric: GMDS lowered it in geodesics.
+    let gmds = &best["gmds"];
+    assert!(gmds["stress_after"].as_f64().unwrap() < gmds["stress_before"].as_f64().unwrap());
+    let eval = diffsym()
+        .args(["eval", "--json", "--data"])
+        .arg(&data)
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
+    // Measured: 0.0010 (the same mesh with diffusion GMDS: 0.0011).
+    assert!(d_c < 0.005, "d_C {d_c}: {scored}");
+}
+
 /// Writes the built-in demo figure (subdivision `level`: 4 gives 2,562 vertices) as OFF.
 fn write_demo_figure(path: &Path, level: u32) {
     use std::fmt::Write as _;
