@@ -412,19 +412,7 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
     assert!(page.contains("kid00.off/symmetry-space.png"));
     // diffsym eval scores the dense map against the ground truth: the null pose's reflection
     // is found (measured d_C 0.006 on 1,000 vertices; the identity scores ~0.3).
-    let eval = diffsym()
-        .args(["eval", "--json", "--data"])
-        .arg(&data)
-        .arg(out.path())
-        .output()
-        .unwrap();
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
-    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
-    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
+    let (d_c, scored) = first_d_c(&data, out.path());
     assert!(d_c < 0.02, "d_C {d_c}: {scored}");
 }
 
@@ -452,10 +440,17 @@ fn a_geodesic_run_refines_in_the_geodesic_metric_and_finds_the_null_pose_reflect
     // The stress is measured in the run's metric: GMDS lowered it in geodesics.
     let gmds = &best["gmds"];
     assert!(gmds["stress_after"].as_f64().unwrap() < gmds["stress_before"].as_f64().unwrap());
+    let (d_c, scored) = first_d_c(&data, out.path());
+    // Measured: 0.0010 (the same mesh with diffusion GMDS: 0.0011).
+    assert!(d_c < 0.005, "d_C {d_c}: {scored}");
+}
+
+/// `diffsym eval --json` of a results folder: d_C of its first mesh, and the whole report.
+fn first_d_c(data: &Path, out: &Path) -> (f64, serde_json::Value) {
     let eval = diffsym()
         .args(["eval", "--json", "--data"])
-        .arg(&data)
-        .arg(out.path())
+        .arg(data)
+        .arg(out)
         .output()
         .unwrap();
     assert!(
@@ -465,8 +460,7 @@ fn a_geodesic_run_refines_in_the_geodesic_metric_and_finds_the_null_pose_reflect
     );
     let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
     let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
-    // Measured: 0.0010 (the same mesh with diffusion GMDS: 0.0011).
-    assert!(d_c < 0.005, "d_C {d_c}: {scored}");
+    (d_c, scored)
 }
 
 /// Writes the built-in demo figure (subdivision `level`: 4 gives 2,562 vertices) as OFF.

@@ -105,6 +105,24 @@ fn point_error(s: &Setup, vertices: &[u32], images: &[SurfacePoint]) -> f64 {
     total / vertices.len() as f64 / s.area.sqrt()
 }
 
+/// The mirror error of the coarse images and of `refined`'s (checked on the surface),
+/// printed with the refinement's figures.
+fn mirror_errors(s: &Setup, refined: &Refined, metric: &str) -> (f64, f64) {
+    on_surface(s, &refined.images);
+    let before = mirror_error(s, &s.coarse_images);
+    let after = mirror_error(s, &refined.images);
+    eprintln!(
+        "{metric}: mirror error {before:.4} -> {after:.4} sqrt(area); stress {:.3e} -> {:.3e}; max {:.4} -> {:.4}; {} sweeps, {:.2} s",
+        refined.stress_before,
+        refined.stress_after,
+        refined.max_before,
+        refined.max_after,
+        refined.iterations,
+        refined.seconds
+    );
+    (before, after)
+}
+
 /// GMDS on the setup's samples from `initial`.
 fn refine_from(
     s: &Setup,
@@ -139,18 +157,7 @@ fn on_surface(s: &Setup, images: &[SurfacePoint]) {
 fn gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
     let s = setup();
     let refined = refine_from(&s, &s.coarse_images, &GmdsParams::default()).unwrap();
-    on_surface(&s, &refined.images);
-    let before = mirror_error(&s, &s.coarse_images);
-    let after = mirror_error(&s, &refined.images);
-    eprintln!(
-        "mirror error {before:.4} -> {after:.4} sqrt(area); stress {:.3e} -> {:.3e}; max {:.4} -> {:.4}; {} sweeps, {:.2} s",
-        refined.stress_before,
-        refined.stress_after,
-        refined.max_before,
-        refined.max_after,
-        refined.iterations,
-        refined.seconds
-    );
+    let (before, after) = mirror_errors(&s, &refined, "diffusion");
     // Measured: 0.021 → 0.0010 √area, stress 1.2e-3 → 1.4e-5 (the search's first is a
     // sign-flip seed; from the enumerated reflection it was 0.024 → 0.0002, stress 1.9e-7:
     // the exact mirror has zero stress, the figure being symmetric to rounding).
@@ -196,18 +203,7 @@ fn refine_geodesic_from(s: &Setup, initial: &[SurfacePoint], params: &GmdsParams
 fn geodesic_gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
     let s = setup();
     let refined = refine_geodesic_from(&s, &s.coarse_images, &GmdsParams::default());
-    on_surface(&s, &refined.images);
-    let before = mirror_error(&s, &s.coarse_images);
-    let after = mirror_error(&s, &refined.images);
-    eprintln!(
-        "geodesic: mirror error {before:.4} -> {after:.4} sqrt(area); stress {:.3e} -> {:.3e}; max {:.4} -> {:.4}; {} sweeps, {:.2} s",
-        refined.stress_before,
-        refined.stress_after,
-        refined.max_before,
-        refined.max_after,
-        refined.iterations,
-        refined.seconds
-    );
+    let (before, after) = mirror_errors(&s, &refined, "geodesic");
     // Measured: 0.021 → 0.0037 √area, stress 2.7e-3 → 1.5e-4, 17 sweeps (the diffusion
     // metric's exact interpolation gets 0.0010; corner distances interpolate bilinearly).
     assert!(refined.stress_after < 0.1 * refined.stress_before);
