@@ -951,7 +951,7 @@ fn run() -> Result<(), Table1Error> {
     print_table(
         &rows,
         MapKind::Gmds,
-        "Table 1, GMDS maps (each metric's coarse map refined by diffusion GMDS and extended to every vertex)",
+        "Table 1, GMDS maps (each metric's coarse map refined by GMDS in that metric and extended to every vertex)",
     );
     print_planes(
         &rows,

@@ -14,8 +14,9 @@ use diffsym_distance::{DistanceMatrix, HeatGeodesic, SurfacePoint};
 
 use crate::{GmdsError, GmdsParams, Refined, StressNorm, Surface, normalised};
 
-/// Most vertices whose mutual distances one mesh's refinements keep (single precision:
-/// 144 MB at the cap). Images do not move onto triangles beyond it.
+/// Most vertices whose mutual distances one refinement keeps (single precision: 144 MB at
+/// the cap), or four per sample if that is more (every image's corners, and room to move).
+/// Images do not move onto triangles beyond it.
 const MAX_ACTIVE: usize = 6000;
 
 /// Most triangles one image crosses in one sweep.
@@ -30,6 +31,7 @@ pub struct CornerDistances<'a> {
     /// `rows[a][b]` = d(vertices[a], vertices[b]), symmetric (d(w, a) from the later one's row).
     rows: Vec<Vec<f32>>,
     solves: usize,
+    cap: usize,
 }
 
 impl<'a> CornerDistances<'a> {
@@ -41,6 +43,7 @@ impl<'a> CornerDistances<'a> {
             vertices: Vec::new(),
             rows: Vec::new(),
             solves: 0,
+            cap: MAX_ACTIVE,
         }
     }
 
@@ -58,7 +61,7 @@ impl<'a> CornerDistances<'a> {
             .collect();
         new.sort_unstable();
         new.dedup();
-        new.truncate(MAX_ACTIVE.saturating_sub(self.vertices.len()));
+        new.truncate(self.cap.saturating_sub(self.vertices.len()));
         if new.is_empty() {
             return false;
         }
@@ -153,6 +156,7 @@ pub fn refine_geodesic(
             surface.triangles.len()
         )));
     }
+    distances.cap = distances.cap.max(4 * n);
     let starts: Vec<SurfacePoint> = initial.iter().map(|p| normalised(*p)).collect();
     let wanted: Vec<u32> = starts
         .iter()
@@ -165,7 +169,8 @@ pub fn refine_geodesic(
             .corners(surface.triangles[p.face as usize])
             .ok_or_else(|| {
                 GmdsError::BadInput(format!(
-                    "more than {MAX_ACTIVE} corner vertices for {n} images"
+                    "more than {} corner vertices for {n} images",
+                    distances.cap
                 ))
             })?;
         images.push(Placed { point: *p, corners });
