@@ -165,7 +165,8 @@ struct EigenOptions {
 
 #[derive(clap::Args)]
 struct CoarseOptions {
-    /// Metric of the symmetry search: diffusion distance (eq. 4) or surface geodesics.
+    /// Metric of the symmetry search and of GMDS on the samples: diffusion distance (eq. 4) or
+    /// surface geodesics (heat method).
     #[arg(long, value_enum, default_value_t = Metric::Diffusion)]
     metric: Metric,
     /// Diffusion times t (unit-area mesh), comma-separated; several are combined.
