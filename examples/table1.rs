@@ -448,6 +448,10 @@ impl Runner {
             Metric::Geodesic(heat) => Some(heat),
             Metric::Diffusion(_) => None,
         };
+        let geodesic = heat.as_deref().map(|heat| diffsym_gmds::GeodesicSamples {
+            heat,
+            targets: &distances,
+        });
         let sources = &sampling.points;
         let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
         let embedding = DiffusionEmbedding::new(&p.spectrum.basis, &params.diffusion)?;
@@ -487,13 +491,6 @@ impl Runner {
         screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.id.cmp(&b.0.id)));
         let mut chosen: Option<(&Symmetry, diffsym_gmds::DenseMap)> = None;
         for &(s, _) in screened.iter().take(diffsym::pipeline::DEFAULT_REFINE) {
-            let mut corners = heat.as_deref().map(diffsym_gmds::CornerDistances::new);
-            let geodesic = corners
-                .as_mut()
-                .map(|corners| diffsym_gmds::GeodesicSamples {
-                    corners,
-                    targets: &distances,
-                });
             let dense = diffsym_gmds::dense_map(
                 &embedding,
                 geodesic,

@@ -749,17 +749,18 @@ pub fn run_stream(
             // The screen, the extension to every vertex and the reporter measure with the
             // diffusion embedding: the distance stage's, or, under geodesics, one made here,
             // where GMDS on the samples measures with the geodesics themselves.
-            let (embedding, geodesic) = match m.metric.take() {
+            let diffusion =
+                || DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion);
+            let (embedding, heat) = match m.metric.take() {
                 Some(Metric::Diffusion(embedding)) => (embedding, None),
-                other => (
-                    DiffusionEmbedding::new(&m.solved.spectrum.basis, &options.coarse.diffusion)?,
-                    match other {
-                        Some(Metric::Geodesic(heat)) => Some(heat),
-                        _ => None,
-                    },
-                ),
+                Some(Metric::Geodesic(heat)) => (diffusion()?, Some(heat)),
+                None => (diffusion()?, None),
             };
             let targets = m.distances.take();
+            let geodesic = heat
+                .as_deref()
+                .zip(targets.as_ref())
+                .map(|(heat, targets)| diffsym_gmds::GeodesicSamples { heat, targets });
             let mesh = &m.solved.mesh;
             let surface = diffsym_gmds::Surface::new(mesh.positions.len(), &mesh.triangles);
             let sources = &m.sampling.points;
@@ -800,11 +801,6 @@ pub fn run_stream(
             screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             let mut maps = Vec::new();
             for (id, _, initial) in screened.iter().take(options.refine) {
-                let mut corners = geodesic.as_deref().map(diffsym_gmds::CornerDistances::new);
-                let geodesic = corners
-                    .as_mut()
-                    .zip(targets.as_ref())
-                    .map(|(corners, targets)| diffsym_gmds::GeodesicSamples { corners, targets });
                 let map = diffsym_gmds::dense_map(
                     &embedding,
                     geodesic,

@@ -24,7 +24,7 @@ const MAX_HOPS: usize = 8;
 
 /// Geodesic distances among the vertices GMDS's images have touched, for one refinement:
 /// rows are solved in batches as images reach new triangles.
-pub struct CornerDistances<'a> {
+struct CornerDistances<'a> {
     heat: &'a HeatGeodesic,
     slot: HashMap<u32, usize>,
     vertices: Vec<u32>,
@@ -35,25 +35,20 @@ pub struct CornerDistances<'a> {
 }
 
 impl<'a> CornerDistances<'a> {
-    /// An empty set over the heat-method geodesics `heat`.
-    pub fn new(heat: &'a HeatGeodesic) -> Self {
+    /// An empty set over the heat-method geodesics `heat`, holding at most `cap` vertices.
+    fn new(heat: &'a HeatGeodesic, cap: usize) -> Self {
         Self {
             heat,
             slot: HashMap::new(),
             vertices: Vec::new(),
             rows: Vec::new(),
             solves: 0,
-            cap: MAX_ACTIVE,
+            cap,
         }
     }
 
-    /// Heat-method solves so far (one per vertex touched).
-    pub fn solves(&self) -> usize {
-        self.solves
-    }
-
-    /// Adds the vertices of `wanted` not yet held, up to the cap; false when none was added.
-    fn add(&mut self, wanted: &[u32]) -> bool {
+    /// Adds the vertices of `wanted` not yet held, up to the cap.
+    fn add(&mut self, wanted: &[u32]) {
         let mut new: Vec<u32> = wanted
             .iter()
             .copied()
@@ -63,13 +58,10 @@ impl<'a> CornerDistances<'a> {
         new.dedup();
         new.truncate(self.cap.saturating_sub(self.vertices.len()));
         if new.is_empty() {
-            return false;
+            return;
         }
         let full = self.heat.distances(&new);
         self.solves += new.len();
-        for row in &mut self.rows {
-            row.reserve(new.len());
-        }
         for (a, row) in self.rows.iter_mut().enumerate() {
             let va = self.vertices[a] as usize;
             row.extend(full.iter().map(|r| r[va] as f32));
@@ -92,7 +84,6 @@ impl<'a> CornerDistances<'a> {
             }
             self.rows.push(row);
         }
-        true
     }
 
     /// The slots of a triangle's corners, if all are held.
@@ -109,11 +100,12 @@ impl<'a> CornerDistances<'a> {
     }
 }
 
-/// What GMDS in the geodesic metric needs beside the mesh: the corner distances (shared by
-/// one mesh's refinements) and the samples' geodesic distances, its targets.
-pub struct GeodesicSamples<'a, 'h> {
-    /// Distances among the vertices images have touched.
-    pub corners: &'a mut CornerDistances<'h>,
+/// What GMDS in the geodesic metric needs beside the mesh: the heat method its corner
+/// distances come from and the samples' geodesic distances, its targets.
+#[derive(Clone, Copy)]
+pub struct GeodesicSamples<'a> {
+    /// The mesh's heat-method geodesics.
+    pub heat: &'a HeatGeodesic,
     /// d(x_i, x_j) of the samples, in the samples' order.
     pub targets: &'a DistanceMatrix,
 }
@@ -126,18 +118,18 @@ struct Placed {
 }
 
 /// Refines the images `initial` of the samples `sources` in the geodesic metric: the target
-/// d(x_i, x_j) is `target` (the samples' geodesic distances, in `sources` order), the
-/// images' distances are interpolated from `distances`. Sweeps and tolerance as for
+/// d(x_i, x_j) is `geodesic.targets` (in `sources` order), the images' distances are
+/// interpolated from corner rows of `geodesic.heat`. Sweeps and tolerance as for
 /// [`crate::refine`]; `--gmds-norm linf` reweights the same way afterwards.
 pub fn refine_geodesic(
-    distances: &mut CornerDistances<'_>,
-    target: &DistanceMatrix,
+    geodesic: GeodesicSamples<'_>,
     surface: &Surface,
     sources: &[u32],
     initial: &[SurfacePoint],
     params: &GmdsParams,
 ) -> Result<Refined, GmdsError> {
     let clock = Instant::now();
+    let target = geodesic.targets;
     let n = sources.len();
     if initial.len() != n || target.len() != n {
         return Err(GmdsError::BadInput(format!(
@@ -156,7 +148,7 @@ pub fn refine_geodesic(
             surface.triangles.len()
         )));
     }
-    distances.cap = distances.cap.max(4 * n);
+    let distances = &mut CornerDistances::new(geodesic.heat, MAX_ACTIVE.max(4 * n));
     let starts: Vec<SurfacePoint> = initial.iter().map(|p| normalised(*p)).collect();
     let wanted: Vec<u32> = starts
         .iter()
@@ -207,11 +199,11 @@ pub fn refine_geodesic(
         |images: &mut Vec<Placed>, distances: &mut CornerDistances, weights: Option<&[f64]>| {
             let mut wanted = Vec::new();
             for i in 0..n {
-                let row: Vec<f64> = (0..n).map(|j| target.get(i, j)).collect();
+                let row = target.row(i);
                 let w = weights.map(|w| &w[i * n..(i + 1) * n]);
                 // Downhill across triangles while the best place keeps moving to a new one.
                 for _ in 0..MAX_HOPS {
-                    let moved = best_place(distances, surface, images, i, &row, w, &mut wanted);
+                    let moved = best_place(distances, surface, images, i, row, w, &mut wanted);
                     let same = moved.point.face == images[i].point.face;
                     images[i] = moved;
                     if same {

@@ -21,7 +21,7 @@ use std::time::Instant;
 pub mod geodesic;
 pub mod spectral;
 
-pub use geodesic::{CornerDistances, GeodesicSamples, refine_geodesic};
+pub use geodesic::{GeodesicSamples, refine_geodesic};
 pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
@@ -925,7 +925,7 @@ pub struct DenseMap {
 #[allow(clippy::too_many_arguments)]
 pub fn dense_map(
     embedding: &DiffusionEmbedding,
-    geodesic: Option<GeodesicSamples<'_, '_>>,
+    geodesic: Option<GeodesicSamples<'_>>,
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
     positions: &[[f64; 3]],
@@ -936,7 +936,7 @@ pub fn dense_map(
     par: Par,
 ) -> Result<DenseMap, GmdsError> {
     let first = match geodesic {
-        Some(g) => refine_geodesic(g.corners, g.targets, surface, sources, initial, params)?,
+        Some(g) => refine_geodesic(g, surface, sources, initial, params)?,
         None => refine(embedding, surface, sources, initial, params, par)?,
     };
     extend_and_polish(

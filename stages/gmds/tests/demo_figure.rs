@@ -6,7 +6,7 @@ use diffsym_distance::{
     CacheParams, DiffusionEmbedding, DistanceCache, HeatGeodesic, HeatParams, SurfacePoint,
 };
 use diffsym_gmds::{
-    CornerDistances, GmdsParams, Refined, StressNorm, Surface, extend_to_vertices,
+    GeodesicSamples, GmdsParams, Refined, StressNorm, Surface, extend_to_vertices,
     involution_fraction, nearest_vertex, refine, refine_geodesic,
 };
 use diffsym_sampler::SamplingParams;
@@ -185,18 +185,11 @@ fn refine_geodesic_from(s: &Setup, initial: &[SurfacePoint], params: &GmdsParams
     // The targets as the pipeline makes them (symmetrised rows of the samples).
     let targets = DistanceCache::geodesic(heat(), &CacheParams::default()).matrix(&s.sources);
     let heat = heat();
-    let mut corners = CornerDistances::new(&heat);
-    let refined = refine_geodesic(
-        &mut corners,
-        &targets,
-        &s.surface,
-        &s.sources,
-        initial,
-        params,
-    )
-    .unwrap();
-    eprintln!("{} heat solves", corners.solves());
-    refined
+    let geodesic = GeodesicSamples {
+        heat: &heat,
+        targets: &targets,
+    };
+    refine_geodesic(geodesic, &s.surface, &s.sources, initial, params).unwrap()
 }
 
 #[test]
