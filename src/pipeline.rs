@@ -268,6 +268,13 @@ pub struct GmdsSummary {
     /// Seconds of the spectral polish of the vertex map (a functional map fitted on the
     /// eigenbasis, ZoomOut-style).
     pub polish_seconds: f64,
+    /// Fraction of the vertices whose image was snapped onto a symmetry of the triangulation
+    /// itself (0 where the mesh is not triangulated symmetrically).
+    #[serde(default)]
+    pub snapped: f64,
+    /// Seconds of the snap.
+    #[serde(default)]
+    pub snap_seconds: f64,
     /// Fraction of vertices v with f(f(v)) within one ring of v.
     pub involution: f64,
     /// The dense map's functional residual (every vertex, mass-weighted): `best` is the
@@ -1116,6 +1123,8 @@ fn analyse(
                 seconds: map.samples.seconds,
                 extension_seconds: map.extension_seconds,
                 polish_seconds: map.polish_seconds,
+                snapped: map.snapped,
+                snap_seconds: map.snap_seconds,
                 involution: map.involution,
                 functional_residual: map.functional_residual,
                 global_asymmetry: asymmetry.global,

@@ -8,7 +8,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{
     GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, refine,
-    spectral_polish,
+    snap_to_triangulation, spectral_polish,
 };
 use diffsym_sampler::SamplingParams;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -110,6 +110,19 @@ fn gmds(c: &mut Criterion) {
                     )
                     .unwrap()
                 })
+            });
+            let polished = spectral_polish(
+                basis.vectors.as_ref(),
+                &operators.mass,
+                &surface,
+                &sources,
+                &extended,
+                &SpectralParams::default(),
+                Par::Seq,
+            )
+            .unwrap();
+            group.bench_function("snap of every vertex to the triangulation, N=1000", |b| {
+                b.iter(|| snap_to_triangulation(&surface, &polished.image_vertex))
             });
         }
     }

@@ -19,9 +19,11 @@
 use std::time::Instant;
 
 pub mod geodesic;
+pub mod snap;
 pub mod spectral;
 
 pub use geodesic::{GeodesicSamples, refine_geodesic};
+pub use snap::{Snapped, snap_to_triangulation};
 pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
@@ -908,7 +910,13 @@ pub struct DenseMap {
     pub extension_seconds: f64,
     /// Seconds of the spectral polish of the vertex map ([`spectral_polish`]).
     pub polish_seconds: f64,
-    /// The vertex map's functional residual
+    /// Fraction of the vertices whose image was snapped onto the triangulation's own
+    /// symmetry ([`snap_to_triangulation`]); 0 where the mesh is not triangulated
+    /// symmetrically.
+    pub snapped: f64,
+    /// Seconds of the snap.
+    pub snap_seconds: f64,
+    /// The vertex map's functional residual, before the snap
     /// ([`diffsym_search::spectral::functional_residual`] on its
     /// [`diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS`] eigenfunctions, every vertex
     /// weighted by its mass): the screen's measure, taken again after refinement, when it is
@@ -987,17 +995,36 @@ fn extend_and_polish(
         &SpectralParams::default(),
         par,
     )?;
-    let (vertices, image_vertex) = (polished.vertices, polished.image_vertex);
-    let involution = involution_fraction(surface, &image_vertex);
-    let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+    // The residual of the metric map, before the snap: it ranks the refined maps, and the
+    // snap, which adds no metric evidence, should not change that ranking.
+    let every: Vec<u32> = (0..polished.image_vertex.len() as u32).collect();
     let functional_residual = diffsym_search::spectral::functional_residual(
         eigenvectors,
         &every,
-        &image_vertex,
+        &polished.image_vertex,
         mass,
         diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
     )
     .map_err(|e| GmdsError::BadInput(e.to_string()))?;
+    let clock = Instant::now();
+    let snap = snap_to_triangulation(surface, &polished.image_vertex);
+    let vertices: Vec<SurfacePoint> = polished
+        .vertices
+        .into_iter()
+        .zip(&snap.snapped)
+        .zip(&snap.image_vertex)
+        .map(|((point, &snapped), &image)| {
+            if snapped {
+                surface.vertex_point(image).unwrap_or(point)
+            } else {
+                point
+            }
+        })
+        .collect();
+    let snapped = snap.fraction();
+    let image_vertex = snap.image_vertex;
+    let snap_seconds = clock.elapsed().as_secs_f64();
+    let involution = involution_fraction(surface, &image_vertex);
     tracing::debug!(
         vertices = vertices.len(),
         involution,
@@ -1011,6 +1038,8 @@ fn extend_and_polish(
         involution,
         extension_seconds,
         polish_seconds: polished.seconds,
+        snapped,
+        snap_seconds,
         functional_residual,
     })
 }

@@ -28,7 +28,8 @@ fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
         // Measured on the samples: cat0 0.0209 -> 0.0010, kid00 0.0112 -> 0.0015 (target
         // 0.005); on every vertex (an even stride of 500): cat0 0.0045, kid00 0.0053, within
         // 0.05·√area 0.97 and 0.95; after the spectral polish cat0 0.0014 and kid00 0.0012,
-        // within 0.05·√area 1.00 and 1.00.
+        // within 0.05·√area 1.00 and 1.00; after the snap (cat0 1.00 snapped, kid00 0.89)
+        // cat0 0 and kid00 0.0003.
         assert!(o.d_c_after < 0.5 * o.d_c_before, "{}", support::line(&o));
         assert!(o.d_c_after <= 0.003, "{}", support::line(&o));
         assert!(o.within_after >= 0.95, "{}", support::line(&o));
@@ -38,5 +39,10 @@ fn gmds_refines_the_null_poses_reflection_below_the_d_c_target() {
         assert!(o.d_c_polished <= 0.0025, "{}", support::line(&o));
         assert!(o.d_c_polished < o.d_c_vertices, "{}", support::line(&o));
         assert!(o.within_polished >= 0.98, "{}", support::line(&o));
+        // Both are triangulated symmetrically but for a few spots: the snap onto that
+        // symmetry gives most vertices their exact partner.
+        assert!(o.snapped >= 0.8, "{}", support::line(&o));
+        assert!(o.d_c_snapped <= 0.0007, "{}", support::line(&o));
+        assert!(o.d_c_snapped < o.d_c_polished, "{}", support::line(&o));
     }
 }

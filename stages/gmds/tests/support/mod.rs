@@ -43,6 +43,10 @@ pub struct Outcome {
     pub within_polished: f64,
     /// Seconds of the polish.
     pub polish_seconds: f64,
+    /// d_C over the same vertices after the snap onto the triangulation's symmetry.
+    pub d_c_snapped: f64,
+    /// Fraction of the vertices the snap gave a combinatorial image.
+    pub snapped: f64,
 }
 
 /// Vertices scored for the extended map: an even stride of about this many.
@@ -125,6 +129,7 @@ pub fn evaluate(
         Par::Seq,
     )
     .unwrap();
+    let snap = diffsym_gmds::snap_to_triangulation(&surface, &polished.image_vertex);
     let involution = involution_fraction(&surface, &image_vertex);
     let partner = truth(data, name, &mesh);
     let geodesic = geodesic(&mesh, &operators);
@@ -153,6 +158,7 @@ pub fn evaluate(
     let vertex_score = |image_vertex: &[u32]| vertices.score(image_vertex, diameter);
     let (d_c_vertices, within_vertices) = vertex_score(&image_vertex);
     let (d_c_polished, within_polished) = vertex_score(&polished.image_vertex);
+    let (d_c_snapped, _) = vertex_score(&snap.image_vertex);
     let (d_c_before, within_before) = score(&initial);
     let (d_c_after, within_after) = score(&refined.images);
     Some(Outcome {
@@ -174,6 +180,8 @@ pub fn evaluate(
         d_c_polished,
         within_polished,
         polish_seconds: polished.seconds,
+        d_c_snapped,
+        snapped: snap.fraction(),
     })
 }
 
@@ -181,7 +189,7 @@ pub fn evaluate(
 #[allow(dead_code)]
 pub fn line(o: &Outcome) -> String {
     format!(
-        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s; all vertices d_C {:.4} within {:.2} involution {:.2} ({:.2} s); polished d_C {:.4} within {:.2} ({:.2} s)",
+        "{:<20} {} N {} d_C {:.4} -> {:.4}, within 0.05 sqrt(area) {:.2} -> {:.2}; stress {:.2e} -> {:.2e}; {} sweeps {:.2} s; all vertices d_C {:.4} within {:.2} involution {:.2} ({:.2} s); polished d_C {:.4} within {:.2} ({:.2} s); snapped {:.2}, d_C {:.4}",
         o.name,
         o.kind,
         o.samples,
@@ -199,7 +207,9 @@ pub fn line(o: &Outcome) -> String {
         o.extension_seconds,
         o.d_c_polished,
         o.within_polished,
-        o.polish_seconds
+        o.polish_seconds,
+        o.snapped,
+        o.d_c_snapped
     )
 }
 

@@ -1,0 +1,668 @@
+//! Snapping a dense map onto a symmetry of the triangulation itself.
+//!
+//! Many meshes are triangulated symmetrically: TOSCA's and SHREC'16's were built that way,
+//! and so are template fits. There, the true symmetry is a map of vertices to vertices that
+//! carries every triangle onto a triangle — a combinatorial automorphism — and the metric
+//! map of GMDS and the polish, however good, is only near it (an edge length or two off, more
+//! where the pose stretches the surface).
+//!
+//! Such an automorphism is fixed by where it sends one triangle: each triangle across an edge
+//! from a mapped one must go to the triangle across the image edge. So from seed triangles
+//! whose images the metric map suggests, the map is grown triangle by triangle over the
+//! mesh, and each step is checked (the new corner and its image have the same valence and
+//! the same boundary status). A seed is kept only when the region it grows stays within two
+//! rings of the metric map. In the end a vertex takes its combinatorial image only when every
+//! triangle around it lands on a triangle, nothing else claims the same image, and no two
+//! regions disagree on it; everywhere else the metric map stands. On a mesh whose halves are
+//! triangulated differently few steps pass the checks, and the map is left as it was.
+
+use std::collections::HashMap;
+
+use crate::Surface;
+
+/// Steps a trial growth takes before its seed is judged.
+const TRIAL_STEPS: usize = 200;
+/// Seeds tried in all.
+const MAX_SEEDS: usize = 256;
+/// Regions grown (from the accepted seeds) and voting.
+const REGIONS: usize = 24;
+/// Trial regions must agree with the metric map (within [`AGREEMENT_RINGS`]) on at least
+/// this fraction of their vertices, and on at least [`MIN_AGREEING`] of them.
+const MIN_AGREEMENT: f64 = 0.7;
+/// See [`MIN_AGREEMENT`].
+const MIN_AGREEING: usize = 20;
+/// A connected piece of the snapped vertices is kept when at least this fraction of it
+/// agrees with the metric map (within [`AGREEMENT_RINGS`]). Measured on TOSCA and SHREC'16:
+/// pieces grown past a spot triangulated differently agree on 0-10 %, right ones on 27-86 %
+/// (27 % on cat3, whose metric map is the poorest).
+const PIECE_AGREEMENT: f64 = 0.2;
+/// How far, in rings, a combinatorial image may be from the metric one and still agree.
+const AGREEMENT_RINGS: usize = 2;
+
+/// A vertex map after [`snap_to_triangulation`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapped {
+    /// The image of every vertex: its combinatorial image where it was accepted, else the
+    /// metric one.
+    pub image_vertex: Vec<u32>,
+    /// Per vertex, whether its image comes from the triangulation's symmetry.
+    pub snapped: Vec<bool>,
+    /// Regions grown from accepted seeds.
+    pub regions: usize,
+    /// Whether the symmetry reverses the triangles' orientation (a reflection); `None` when
+    /// no region was grown.
+    pub reverses_orientation: Option<bool>,
+}
+
+impl Snapped {
+    /// Fraction of the vertices whose image comes from the triangulation's symmetry.
+    pub fn fraction(&self) -> f64 {
+        self.snapped.iter().filter(|&&s| s).count() as f64 / self.snapped.len().max(1) as f64
+    }
+}
+
+const NONE: u32 = u32::MAX;
+
+/// The mesh's combinatorics: directed edges to their triangles, valences, boundary flags.
+struct Combinatorics<'a> {
+    triangles: &'a [[u32; 3]],
+    /// Directed edge (a, b), as it runs in its triangle's corner order, to that triangle;
+    /// [`NONE`] where two triangles run the same way (a non-manifold or flipped spot).
+    directed: HashMap<(u32, u32), u32>,
+    /// Per vertex: its valence and boundary status, which a vertex and its image share.
+    signature: Vec<u64>,
+    neighbours: Vec<Vec<u32>>,
+}
+
+impl<'a> Combinatorics<'a> {
+    fn new(n: usize, triangles: &'a [[u32; 3]]) -> Self {
+        let mut directed = HashMap::with_capacity(triangles.len() * 3);
+        let mut neighbours = vec![Vec::new(); n];
+        for (f, t) in triangles.iter().enumerate() {
+            for c in 0..3 {
+                let (a, b) = (t[c], t[(c + 1) % 3]);
+                directed
+                    .entry((a, b))
+                    .and_modify(|g| *g = NONE)
+                    .or_insert(f as u32);
+                neighbours[a as usize].push(b);
+                neighbours[b as usize].push(a);
+            }
+        }
+        for list in &mut neighbours {
+            list.sort_unstable();
+            list.dedup();
+        }
+        let valence: Vec<u64> = neighbours.iter().map(|l| l.len() as u64).collect();
+        let mut boundary = vec![false; n];
+        for &(a, b) in directed.keys() {
+            if !directed.contains_key(&(b, a)) {
+                boundary[a as usize] = true;
+                boundary[b as usize] = true;
+            }
+        }
+        let signature = (0..n)
+            .map(|v| valence[v] << 1 | u64::from(boundary[v]))
+            .collect();
+        Self {
+            triangles,
+            directed,
+            signature,
+            neighbours,
+        }
+    }
+
+    /// The triangle in which the directed edge a → b runs, if exactly one does.
+    fn triangle(&self, a: u32, b: u32) -> Option<u32> {
+        self.directed.get(&(a, b)).copied().filter(|&f| f != NONE)
+    }
+
+    fn third(&self, face: u32, a: u32, b: u32) -> u32 {
+        let t = self.triangles[face as usize];
+        t.into_iter().find(|&x| x != a && x != b).unwrap_or(t[0])
+    }
+
+    fn alike(&self, v: u32, w: u32) -> bool {
+        self.signature[v as usize] == self.signature[w as usize]
+    }
+
+    /// The triangle across the image of the directed edge x → y (which runs in a mapped
+    /// triangle), given the images of x and y.
+    fn image_across(&self, ix: u32, iy: u32, reverses: bool) -> Option<u32> {
+        if reverses {
+            self.triangle(ix, iy)
+        } else {
+            self.triangle(iy, ix)
+        }
+    }
+}
+
+/// A growing combinatorial map with the means to undo a trial.
+struct Growth {
+    image: Vec<u32>,
+    contested: Vec<bool>,
+    face_stamp: Vec<u32>,
+    stamp: u32,
+    /// Vertices assigned and vertices contested since the last [`Growth::undo`].
+    assigned: Vec<u32>,
+    newly_contested: Vec<u32>,
+    queue: std::collections::VecDeque<(u32, u32)>,
+    doubtful: std::collections::VecDeque<(u32, u32)>,
+}
+
+impl Growth {
+    fn new(n: usize, faces: usize) -> Self {
+        Self {
+            image: vec![NONE; n],
+            contested: vec![false; n],
+            face_stamp: vec![0; faces],
+            stamp: 0,
+            assigned: Vec::new(),
+            newly_contested: Vec::new(),
+            queue: std::collections::VecDeque::new(),
+            doubtful: std::collections::VecDeque::new(),
+        }
+    }
+
+    fn undo(&mut self) {
+        for v in self.assigned.drain(..) {
+            self.image[v as usize] = NONE;
+        }
+        for v in self.newly_contested.drain(..) {
+            self.contested[v as usize] = false;
+        }
+    }
+
+    /// Grows the map from `seed`, whose corners go to `corners`, for at most `limit`
+    /// triangle steps.
+    fn grow(
+        &mut self,
+        mesh: &Combinatorics<'_>,
+        seed: u32,
+        corners: [u32; 3],
+        reverses: bool,
+        limit: usize,
+    ) {
+        self.stamp += 1;
+        let t = mesh.triangles[seed as usize];
+        for (v, w) in t.into_iter().zip(corners) {
+            self.assign(v, w);
+        }
+        self.face_stamp[seed as usize] = self.stamp;
+        self.queue.clear();
+        self.doubtful.clear();
+        self.queue
+            .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+        let mut steps = 0;
+        // Steps whose new corner and its image differ in valence or boundary wait until no
+        // other step is left: near a spot triangulated differently, the region arrives from
+        // every side first, and a wrong step there reaches little.
+        loop {
+            let (x, y, doubtful) = match self.queue.pop_front() {
+                Some((x, y)) => (x, y, false),
+                None => match self.doubtful.pop_front() {
+                    Some((x, y)) => (x, y, true),
+                    None => break,
+                },
+            };
+            if steps >= limit {
+                break;
+            }
+            let Some(across) = mesh.triangle(y, x) else {
+                continue;
+            };
+            if self.face_stamp[across as usize] == self.stamp {
+                continue;
+            }
+            let (ix, iy) = (self.image[x as usize], self.image[y as usize]);
+            if ix == NONE || iy == NONE || self.contested[x as usize] || self.contested[y as usize]
+            {
+                continue;
+            }
+            let Some(image_face) = mesh.image_across(ix, iy, reverses) else {
+                continue;
+            };
+            let z = mesh.third(across, x, y);
+            let iz = mesh.third(image_face, ix, iy);
+            if !doubtful && !mesh.alike(z, iz) {
+                self.doubtful.push_back((x, y));
+                continue;
+            }
+            self.face_stamp[across as usize] = self.stamp;
+            steps += 1;
+            match self.image[z as usize] {
+                NONE => self.assign(z, iz),
+                current if current == iz => {}
+                _ => {
+                    if !self.contested[z as usize] {
+                        self.contested[z as usize] = true;
+                        self.newly_contested.push(z);
+                    }
+                    continue;
+                }
+            }
+            // The triangle across x → y runs y → x → z.
+            self.queue.push_back((x, z));
+            self.queue.push_back((z, y));
+        }
+    }
+
+    fn assign(&mut self, v: u32, w: u32) {
+        if self.image[v as usize] == NONE {
+            self.image[v as usize] = w;
+            self.assigned.push(v);
+        }
+    }
+}
+
+/// The trial growths of one seed.
+struct Trial<'a> {
+    mesh: &'a Combinatorics<'a>,
+    surface: &'a Surface,
+    /// The metric map.
+    metric: &'a [u32],
+}
+
+impl Trial<'_> {
+    /// The image of triangle `seed` (and the orientation) whose trial growth agrees best with
+    /// the metric map, among the triangles around the metric image of its first corner; `None`
+    /// when no trial is conflict-free, not the identity, and agrees well enough.
+    fn best_image(
+        &self,
+        growth: &mut Growth,
+        seed: u32,
+        orientations: &[bool],
+    ) -> Option<([u32; 3], bool)> {
+        let mesh = self.mesh;
+        let corners = mesh.triangles[seed as usize];
+        let first = self.metric[corners[0] as usize];
+        let mut candidates: Vec<u32> = std::iter::once(first)
+            .chain(mesh.neighbours[first as usize].iter().copied())
+            .flat_map(|w| self.surface.fan(w))
+            .collect();
+        candidates.sort_unstable();
+        candidates.dedup();
+        let mut best: Option<(usize, [u32; 3], bool)> = None;
+        for &face in &candidates {
+            let [p, q, r] = mesh.triangles[face as usize];
+            for &reverses in orientations {
+                let rotations = if reverses {
+                    [[p, r, q], [r, q, p], [q, p, r]]
+                } else {
+                    [[p, q, r], [q, r, p], [r, p, q]]
+                };
+                for image in rotations {
+                    if !corners.iter().zip(image).all(|(&v, w)| mesh.alike(v, w)) {
+                        continue;
+                    }
+                    growth.grow(mesh, seed, image, reverses, TRIAL_STEPS);
+                    let grown = growth.assigned.len();
+                    let conflicts = growth.newly_contested.len();
+                    // Closeness scores AGREEMENT_RINGS + 1 − rings for each agreeing vertex,
+                    // so that among regions that all agree, the one nearest the metric map
+                    // wins (on a regular patch, shifted copies of the symmetry agree too).
+                    let (mut agreeing, mut closeness, mut fixed) = (0, 0, 0);
+                    for &v in &growth.assigned {
+                        let w = growth.image[v as usize];
+                        fixed += usize::from(w == v);
+                        if let Some(rings) =
+                            ring_distance(mesh, self.metric[v as usize], w, AGREEMENT_RINGS)
+                        {
+                            agreeing += 1;
+                            closeness += AGREEMENT_RINGS + 1 - rings;
+                        }
+                    }
+                    growth.undo();
+                    // A region of fixed points is the identity, which every triangulation has.
+                    if conflicts == 0
+                        && 2 * fixed <= grown
+                        && agreeing >= MIN_AGREEING
+                        && agreeing as f64 >= MIN_AGREEMENT * grown as f64
+                        && best.is_none_or(|(c, _, _)| closeness > c)
+                    {
+                        best = Some((closeness, image, reverses));
+                    }
+                }
+            }
+        }
+        best.map(|(_, image, reverses)| (image, reverses))
+    }
+}
+
+/// Whether the map reverses the triangles' orientation, by the vote of the triangles it
+/// carries exactly onto triangles; `None` without a clear majority (two to one).
+fn orientation(mesh: &Combinatorics<'_>, image_vertex: &[u32]) -> Option<bool> {
+    let (mut reversing, mut preserving) = (0usize, 0usize);
+    for t in mesh.triangles {
+        let [a, b, c] = t.map(|v| image_vertex.get(v as usize).copied().unwrap_or(NONE));
+        if a == NONE || a == b || b == c || a == c || t.contains(&a) && t.contains(&b) {
+            continue;
+        }
+        if mesh
+            .triangle(b, a)
+            .is_some_and(|f| mesh.third(f, a, b) == c)
+        {
+            reversing += 1;
+        } else if mesh
+            .triangle(a, b)
+            .is_some_and(|f| mesh.third(f, a, b) == c)
+        {
+            preserving += 1;
+        }
+    }
+    tracing::trace!(reversing, preserving, "orientation vote");
+    if reversing > 2 * preserving && reversing > 0 {
+        Some(true)
+    } else if preserving > 2 * reversing && preserving > 0 {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// How many rings from `a` the vertex `b` lies, if within `rings`.
+fn ring_distance(mesh: &Combinatorics<'_>, a: u32, b: u32, rings: usize) -> Option<usize> {
+    if a == b {
+        return Some(0);
+    }
+    let mut frontier = vec![a];
+    let mut seen = vec![a];
+    for ring in 1..=rings {
+        let mut next = Vec::new();
+        for &u in &frontier {
+            for &w in &mesh.neighbours[u as usize] {
+                if w == b {
+                    return Some(ring);
+                }
+                if !seen.contains(&w) {
+                    seen.push(w);
+                    next.push(w);
+                }
+            }
+        }
+        frontier = next;
+    }
+    None
+}
+
+/// Whether `b` is within `rings` rings of `a`.
+fn within_rings(mesh: &Combinatorics<'_>, a: u32, b: u32, rings: usize) -> bool {
+    ring_distance(mesh, a, b, rings).is_some()
+}
+
+/// Snaps the vertex map `image_vertex` (one image vertex per vertex of the consistently
+/// oriented `surface`) onto a combinatorial automorphism of the triangulation near it, where
+/// the triangulation has one; see the module's documentation.
+pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped {
+    let n = image_vertex.len();
+    let triangles = surface.triangles();
+    let mesh = Combinatorics::new(n, triangles);
+    let mut growth = Growth::new(n, triangles.len());
+    let mut reverses_orientation = orientation(&mesh, image_vertex);
+    // Seeds spread over the mesh by a stride coprime to the triangle count.
+    let faces = triangles.len();
+    let stride = (0..)
+        .map(|k| faces / 2 + 1 + k)
+        .find(|&s| gcd(s, faces.max(1)) == 1)
+        .unwrap_or(1);
+    // Each accepted seed grows its own region over the whole mesh; the regions vote.
+    let mut votes: Vec<Vec<u32>> = Vec::new();
+    let mut tried = 0;
+    let mut index = 0usize;
+    for _ in 0..faces {
+        if tried >= MAX_SEEDS || votes.len() >= REGIONS {
+            break;
+        }
+        index = (index + stride) % faces.max(1);
+        if triangles[index].iter().any(|&v| v as usize >= n) {
+            continue;
+        }
+        tried += 1;
+        let orientations: &[bool] = match reverses_orientation {
+            Some(true) => &[true],
+            Some(false) => &[false],
+            None => &[true, false],
+        };
+        let trial = Trial {
+            mesh: &mesh,
+            surface,
+            metric: image_vertex,
+        };
+        if let Some((image, reverses)) = trial.best_image(&mut growth, index as u32, orientations) {
+            growth.grow(&mesh, index as u32, image, reverses, usize::MAX);
+            votes.push(
+                (0..n)
+                    .map(|v| {
+                        if growth.contested[v] {
+                            NONE
+                        } else {
+                            growth.image[v]
+                        }
+                    })
+                    .collect(),
+            );
+            growth.undo();
+            reverses_orientation = Some(reverses);
+        }
+    }
+    let regions = votes.len();
+    // A vertex's image: the one most regions give it, if at least two do, a third of those
+    // that reach it, and twice as many as give any other.
+    let mut ballot: Vec<(u32, usize)> = Vec::with_capacity(regions);
+    let image: Vec<u32> = (0..n)
+        .map(|v| {
+            ballot.clear();
+            let mut reached = 0;
+            for region in &votes {
+                let w = region[v];
+                if w == NONE {
+                    continue;
+                }
+                reached += 1;
+                match ballot.iter_mut().find(|(x, _)| *x == w) {
+                    Some((_, count)) => *count += 1,
+                    None => ballot.push((w, 1)),
+                }
+            }
+            ballot.sort_unstable_by_key(|&(_, count)| std::cmp::Reverse(count));
+            let runner_up = ballot.get(1).map_or(0, |&(_, count)| count);
+            match ballot.first() {
+                Some(&(w, count))
+                    if count >= 2 && count >= 2 * runner_up && 3 * count >= reached =>
+                {
+                    w
+                }
+                _ => NONE,
+            }
+        })
+        .collect();
+    // Acceptance: every triangle around the vertex lands on a triangle, and the image is
+    // claimed once.
+    let mut snapped: Vec<bool> = image.iter().map(|&w| w != NONE).collect();
+    if let Some(reverses) = reverses_orientation {
+        for t in triangles {
+            let [a, b, c] = t.map(|v| image[v as usize]);
+            let lands = [a, b, c].iter().all(|&w| w != NONE)
+                && if reverses {
+                    mesh.triangle(b, a)
+                } else {
+                    mesh.triangle(a, b)
+                }
+                .is_some_and(|f| mesh.third(f, a, b) == c);
+            if !lands {
+                for &v in t {
+                    snapped[v as usize] = false;
+                }
+            }
+        }
+    }
+    // Each connected piece of the snapped vertices must agree with the metric map on a part
+    // of it; a piece that does not was grown past a spot triangulated differently.
+    let mut piece = vec![NONE; n];
+    let mut members = Vec::new();
+    for start in 0..n {
+        if !snapped[start] || piece[start] != NONE {
+            continue;
+        }
+        members.clear();
+        members.push(start as u32);
+        piece[start] = start as u32;
+        let mut next = 0;
+        while let Some(&v) = members.get(next) {
+            next += 1;
+            for &w in &mesh.neighbours[v as usize] {
+                if snapped[w as usize] && piece[w as usize] == NONE {
+                    piece[w as usize] = start as u32;
+                    members.push(w);
+                }
+            }
+        }
+        let agreeing = members
+            .iter()
+            .filter(|&&v| {
+                within_rings(
+                    &mesh,
+                    image_vertex[v as usize],
+                    image[v as usize],
+                    AGREEMENT_RINGS,
+                )
+            })
+            .count();
+        tracing::trace!(size = members.len(), agreeing, "snapped piece");
+        if (agreeing as f64) < PIECE_AGREEMENT * members.len() as f64 {
+            for &v in &members {
+                snapped[v as usize] = false;
+            }
+        }
+    }
+    let mut claims = vec![0u32; n];
+    for v in 0..n {
+        if snapped[v] {
+            claims[image[v] as usize] += 1;
+        }
+    }
+    for v in 0..n {
+        if snapped[v] && claims[image[v] as usize] > 1 {
+            snapped[v] = false;
+        }
+    }
+    let image_vertex: Vec<u32> = (0..n)
+        .map(|v| {
+            if snapped[v] {
+                image[v]
+            } else {
+                image_vertex[v]
+            }
+        })
+        .collect();
+    let result = Snapped {
+        image_vertex,
+        snapped,
+        regions,
+        reverses_orientation,
+    };
+    tracing::debug!(
+        regions,
+        seeds = tried,
+        fraction = result.fraction(),
+        "snap to the triangulation's symmetry"
+    );
+    result
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SIDE: u32 = 31;
+
+    /// A planar grid of SIDE × SIDE vertices; `mirrored` splits the cells left of the middle
+    /// column by one diagonal and those right of it by the mirrored one, so that the left-right
+    /// reflection carries triangles onto triangles; otherwise every cell is split alike and it
+    /// does not.
+    fn grid(mirrored: bool) -> Surface {
+        let at = |i: u32, j: u32| j * SIDE + i;
+        let mut triangles = Vec::new();
+        for j in 0..SIDE - 1 {
+            for i in 0..SIDE - 1 {
+                let (v00, v10, v01, v11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+                if mirrored && i >= (SIDE - 1) / 2 {
+                    triangles.push([v00, v10, v01]);
+                    triangles.push([v10, v11, v01]);
+                } else {
+                    triangles.push([v00, v10, v11]);
+                    triangles.push([v00, v11, v01]);
+                }
+            }
+        }
+        Surface::new((SIDE * SIDE) as usize, &triangles)
+    }
+
+    fn reflection() -> Vec<u32> {
+        (0..SIDE * SIDE)
+            .map(|v| (v / SIDE) * SIDE + (SIDE - 1 - v % SIDE))
+            .collect()
+    }
+
+    /// The reflection with every seventh image moved one vertex along its row: a metric map
+    /// an edge length off in places.
+    fn near_reflection() -> Vec<u32> {
+        reflection()
+            .into_iter()
+            .enumerate()
+            .map(|(v, w)| if v % 7 == 3 && w % SIDE > 0 { w - 1 } else { w })
+            .collect()
+    }
+
+    #[test]
+    fn a_symmetric_triangulation_snaps_to_its_exact_reflection() {
+        let surface = grid(true);
+        let truth = reflection();
+        let metric = near_reflection();
+        let wrong_before = metric.iter().zip(&truth).filter(|(a, b)| a != b).count();
+        assert!(wrong_before > 100, "{wrong_before} images off before");
+        let snapped = snap_to_triangulation(&surface, &metric);
+        assert_eq!(snapped.reverses_orientation, Some(true));
+        assert_eq!(
+            snapped.image_vertex, truth,
+            "every image exact after the snap"
+        );
+        assert!(snapped.fraction() == 1.0, "snapped {}", snapped.fraction());
+    }
+
+    #[test]
+    fn a_triangulation_without_the_symmetry_keeps_its_metric_map() {
+        let surface = grid(false);
+        let metric = near_reflection();
+        let snapped = snap_to_triangulation(&surface, &metric);
+        // The reflection flips every cell's diagonal, so it carries no triangle onto a
+        // triangle: nothing may be snapped, and the metric map stands.
+        assert!(
+            snapped.fraction() < 0.02,
+            "snapped {} of a triangulation the reflection does not preserve",
+            snapped.fraction()
+        );
+        let changed = snapped
+            .image_vertex
+            .iter()
+            .zip(&metric)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(changed <= 20, "{changed} images changed");
+    }
+
+    #[test]
+    fn the_identity_is_never_the_snapped_symmetry() {
+        // A metric map that is the identity, and a triangulation that has the identity (as
+        // all do): regions of fixed points are refused.
+        let surface = grid(true);
+        let identity: Vec<u32> = (0..SIDE * SIDE).collect();
+        let snapped = snap_to_triangulation(&surface, &identity);
+        assert_eq!(snapped.fraction(), 0.0);
+        assert_eq!(snapped.image_vertex, identity);
+    }
+}
