@@ -97,30 +97,22 @@ fn gmds(c: &mut Criterion) {
             .iter()
             .map(|p| nearest_vertex(p, &mesh.triangles))
             .collect();
+            let polish = || {
+                spectral_polish(
+                    basis.vectors.as_ref(),
+                    &operators.mass,
+                    &surface,
+                    &sources,
+                    &extended,
+                    &SpectralParams::default(),
+                    Par::Seq,
+                )
+                .unwrap()
+            };
             group.bench_function("spectral polish of every vertex, N=1000", |b| {
-                b.iter(|| {
-                    spectral_polish(
-                        basis.vectors.as_ref(),
-                        &operators.mass,
-                        &surface,
-                        &sources,
-                        &extended,
-                        &SpectralParams::default(),
-                        Par::Seq,
-                    )
-                    .unwrap()
-                })
+                b.iter(polish)
             });
-            let polished = spectral_polish(
-                basis.vectors.as_ref(),
-                &operators.mass,
-                &surface,
-                &sources,
-                &extended,
-                &SpectralParams::default(),
-                Par::Seq,
-            )
-            .unwrap();
+            let polished = polish();
             group.bench_function("snap of every vertex to the triangulation, N=1000", |b| {
                 b.iter(|| snap_to_triangulation(&surface, &polished.image_vertex))
             });

@@ -9,12 +9,14 @@
 //! Such an automorphism is fixed by where it sends one triangle: each triangle across an edge
 //! from a mapped one must go to the triangle across the image edge. So from seed triangles
 //! whose images the metric map suggests, the map is grown triangle by triangle over the
-//! mesh, and each step is checked (the new corner and its image have the same valence and
-//! the same boundary status). A seed is kept only when the region it grows stays within two
-//! rings of the metric map. In the end a vertex takes its combinatorial image only when every
-//! triangle around it lands on a triangle, nothing else claims the same image, and no two
-//! regions disagree on it; everywhere else the metric map stands. On a mesh whose halves are
-//! triangulated differently few steps pass the checks, and the map is left as it was.
+//! mesh; steps whose new corner and its image differ in valence or boundary status are
+//! deferred until no other is left. A seed is kept only when its trial region grows without
+//! conflict and with few deferred steps, is not the identity, and stays within two rings of
+//! the metric map. The kept seeds' regions vote, and a vertex takes its combinatorial image
+//! only when the vote is clear, every triangle around it lands on a triangle, nothing else
+//! claims the same image, and its connected piece of snapped vertices lies near the metric
+//! map; everywhere else the metric map stands. On a mesh whose halves are triangulated
+//! differently few steps pass the checks, and the map is left as it was.
 
 use std::collections::HashMap;
 
@@ -26,18 +28,32 @@ const TRIAL_STEPS: usize = 200;
 const MAX_SEEDS: usize = 256;
 /// Regions grown (from the accepted seeds) and voting.
 const REGIONS: usize = 24;
-/// Trial regions must agree with the metric map (within [`AGREEMENT_RINGS`]) on at least
-/// this fraction of their vertices, and on at least [`MIN_AGREEING`] of them.
+/// A trial region is kept when it has no conflict, is not the identity, grows at least
+/// [`MIN_GROWN`] vertices, defers at most one step in [`DEFERRED_PER`], and lies within
+/// [`AGREEMENT_RINGS`] of the metric map on at least this fraction of its vertices.
+/// Measured: right trials defer 0-2 steps in 200 on TOSCA's (up to 16 on glued kid08's, which
+/// one in 20 left unsnapped), wrong ones 60-120.
 const MIN_AGREEMENT: f64 = 0.7;
 /// See [`MIN_AGREEMENT`].
-const MIN_AGREEING: usize = 20;
-/// A connected piece of the snapped vertices is kept when at least this fraction of it
-/// agrees with the metric map (within [`AGREEMENT_RINGS`]). Measured on TOSCA and SHREC'16:
-/// pieces grown past a spot triangulated differently agree on 0-10 %, right ones on 27-86 %
-/// (27 % on cat3, whose metric map is the poorest).
-const PIECE_AGREEMENT: f64 = 0.2;
-/// How far, in rings, a combinatorial image may be from the metric one and still agree.
+const MIN_GROWN: usize = 40;
+/// See [`MIN_AGREEMENT`].
+const DEFERRED_PER: usize = 8;
+/// How far, in rings, a combinatorial image may be from the metric one and still agree in a
+/// trial. Eight rings took kid03 from 0.052 to 0.013 but let a uniformly split grid snap a
+/// third of itself onto its other reflection (the transpose) where it nears the metric map.
 const AGREEMENT_RINGS: usize = 2;
+/// Seed images are tried at the triangles around the vertices this many rings from the
+/// metric image of the seed's first corner (david1's metric map is six rings off on
+/// average; with one ring, nothing of it snapped).
+const CANDIDATE_RINGS: usize = 6;
+/// A connected piece of the snapped vertices is kept when at least this fraction of it lies
+/// within [`PIECE_RINGS`] of the metric map. Measured on TOSCA: pieces grown past a spot
+/// triangulated differently (david2, horse1) have none of their vertices there; right ones
+/// 49-100 % (horse1's legs, where the metric map is poorest, 49-65 %; within two rings, they
+/// had only 4-8 %, and leaving them out cost horse1 0.0066 → 0.0105).
+const PIECE_AGREEMENT: f64 = 0.4;
+/// See [`PIECE_AGREEMENT`].
+const PIECE_RINGS: usize = 8;
 
 /// A vertex map after [`snap_to_triangulation`].
 #[derive(Debug, Clone, PartialEq)]
@@ -148,6 +164,8 @@ struct Growth {
     newly_contested: Vec<u32>,
     queue: std::collections::VecDeque<(u32, u32)>,
     doubtful: std::collections::VecDeque<(u32, u32)>,
+    /// Steps deferred in the last growth (valence or boundary differing).
+    deferred: usize,
 }
 
 impl Growth {
@@ -161,6 +179,7 @@ impl Growth {
             newly_contested: Vec::new(),
             queue: std::collections::VecDeque::new(),
             doubtful: std::collections::VecDeque::new(),
+            deferred: 0,
         }
     }
 
@@ -191,6 +210,7 @@ impl Growth {
         self.face_stamp[seed as usize] = self.stamp;
         self.queue.clear();
         self.doubtful.clear();
+        self.deferred = 0;
         self.queue
             .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
         let mut steps = 0;
@@ -225,6 +245,7 @@ impl Growth {
             let z = mesh.third(across, x, y);
             let iz = mesh.third(image_face, ix, iy);
             if !doubtful && !mesh.alike(z, iz) {
+                self.deferred += 1;
                 self.doubtful.push_back((x, y));
                 continue;
             }
@@ -270,14 +291,16 @@ impl Trial<'_> {
     fn best_image(
         &self,
         growth: &mut Growth,
+        rings: &mut Rings,
         seed: u32,
         orientations: &[bool],
     ) -> Option<([u32; 3], bool)> {
         let mesh = self.mesh;
         let corners = mesh.triangles[seed as usize];
         let first = self.metric[corners[0] as usize];
-        let mut candidates: Vec<u32> = std::iter::once(first)
-            .chain(mesh.neighbours[first as usize].iter().copied())
+        let mut candidates: Vec<u32> = rings
+            .around(mesh, first, CANDIDATE_RINGS)
+            .into_iter()
             .flat_map(|w| self.surface.fan(w))
             .collect();
         candidates.sort_unstable();
@@ -298,26 +321,40 @@ impl Trial<'_> {
                     growth.grow(mesh, seed, image, reverses, TRIAL_STEPS);
                     let grown = growth.assigned.len();
                     let conflicts = growth.newly_contested.len();
+                    let deferred = growth.deferred;
+                    let fixed = growth
+                        .assigned
+                        .iter()
+                        .filter(|&&v| growth.image[v as usize] == v)
+                        .count();
+                    // A region of fixed points is the identity, which every triangulation
+                    // has. Few deferred steps: the region grows over a symmetric
+                    // triangulation, not a wrong correspondence, whose valences soon stop
+                    // matching.
+                    if conflicts > 0
+                        || 2 * fixed > grown
+                        || grown < MIN_GROWN
+                        || deferred * DEFERRED_PER > grown
+                    {
+                        growth.undo();
+                        continue;
+                    }
                     // Closeness scores AGREEMENT_RINGS + 1 − rings for each agreeing vertex,
                     // so that among regions that all agree, the one nearest the metric map
                     // wins (on a regular patch, shifted copies of the symmetry agree too).
-                    let (mut agreeing, mut closeness, mut fixed) = (0, 0, 0);
+                    let (mut agreeing, mut closeness) = (0, 0);
                     for &v in &growth.assigned {
                         let w = growth.image[v as usize];
-                        fixed += usize::from(w == v);
                         if let Some(rings) =
-                            ring_distance(mesh, self.metric[v as usize], w, AGREEMENT_RINGS)
+                            rings.distance(mesh, self.metric[v as usize], w, AGREEMENT_RINGS)
                         {
                             agreeing += 1;
                             closeness += AGREEMENT_RINGS + 1 - rings;
                         }
                     }
                     growth.undo();
-                    // A region of fixed points is the identity, which every triangulation has.
-                    if conflicts == 0
-                        && 2 * fixed <= grown
-                        && agreeing >= MIN_AGREEING
-                        && agreeing as f64 >= MIN_AGREEMENT * grown as f64
+                    tracing::trace!(grown, agreeing, closeness, deferred, "trial");
+                    if agreeing as f64 >= MIN_AGREEMENT * grown as f64
                         && best.is_none_or(|(c, _, _)| closeness > c)
                     {
                         best = Some((closeness, image, reverses));
@@ -360,34 +397,77 @@ fn orientation(mesh: &Combinatorics<'_>, image_vertex: &[u32]) -> Option<bool> {
     }
 }
 
-/// How many rings from `a` the vertex `b` lies, if within `rings`.
-fn ring_distance(mesh: &Combinatorics<'_>, a: u32, b: u32, rings: usize) -> Option<usize> {
-    if a == b {
-        return Some(0);
-    }
-    let mut frontier = vec![a];
-    let mut seen = vec![a];
-    for ring in 1..=rings {
-        let mut next = Vec::new();
-        for &u in &frontier {
-            for &w in &mesh.neighbours[u as usize] {
-                if w == b {
-                    return Some(ring);
-                }
-                if !seen.contains(&w) {
-                    seen.push(w);
-                    next.push(w);
-                }
-            }
-        }
-        frontier = next;
-    }
-    None
+/// Ring distances between vertices by breadth-first search, with a reusable visit stamp.
+struct Rings {
+    stamp: Vec<u32>,
+    current: u32,
+    frontier: Vec<u32>,
+    next: Vec<u32>,
 }
 
-/// Whether `b` is within `rings` rings of `a`.
-fn within_rings(mesh: &Combinatorics<'_>, a: u32, b: u32, rings: usize) -> bool {
-    ring_distance(mesh, a, b, rings).is_some()
+impl Rings {
+    fn new(n: usize) -> Self {
+        Self {
+            stamp: vec![0; n],
+            current: 0,
+            frontier: Vec::new(),
+            next: Vec::new(),
+        }
+    }
+
+    /// The vertices within `rings` rings of `a`, `a` first.
+    fn around(&mut self, mesh: &Combinatorics<'_>, a: u32, rings: usize) -> Vec<u32> {
+        self.current += 1;
+        self.stamp[a as usize] = self.current;
+        let mut found = vec![a];
+        let mut start = 0;
+        for _ in 0..rings {
+            let end = found.len();
+            for i in start..end {
+                for &w in &mesh.neighbours[found[i] as usize] {
+                    if self.stamp[w as usize] != self.current {
+                        self.stamp[w as usize] = self.current;
+                        found.push(w);
+                    }
+                }
+            }
+            start = end;
+        }
+        found
+    }
+
+    /// How many rings from `a` the vertex `b` lies, if within `rings`.
+    fn distance(
+        &mut self,
+        mesh: &Combinatorics<'_>,
+        a: u32,
+        b: u32,
+        rings: usize,
+    ) -> Option<usize> {
+        if a == b {
+            return Some(0);
+        }
+        self.current += 1;
+        self.frontier.clear();
+        self.frontier.push(a);
+        self.stamp[a as usize] = self.current;
+        for ring in 1..=rings {
+            self.next.clear();
+            for &u in &self.frontier {
+                for &w in &mesh.neighbours[u as usize] {
+                    if w == b {
+                        return Some(ring);
+                    }
+                    if self.stamp[w as usize] != self.current {
+                        self.stamp[w as usize] = self.current;
+                        self.next.push(w);
+                    }
+                }
+            }
+            std::mem::swap(&mut self.frontier, &mut self.next);
+        }
+        None
+    }
 }
 
 /// Snaps the vertex map `image_vertex` (one image vertex per vertex of the consistently
@@ -398,6 +478,7 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
     let triangles = surface.triangles();
     let mesh = Combinatorics::new(n, triangles);
     let mut growth = Growth::new(n, triangles.len());
+    let mut rings = Rings::new(n);
     let mut reverses_orientation = orientation(&mesh, image_vertex);
     // Seeds spread over the mesh by a stride coprime to the triangle count.
     let faces = triangles.len();
@@ -428,7 +509,9 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
             surface,
             metric: image_vertex,
         };
-        if let Some((image, reverses)) = trial.best_image(&mut growth, index as u32, orientations) {
+        if let Some((image, reverses)) =
+            trial.best_image(&mut growth, &mut rings, index as u32, orientations)
+        {
             growth.grow(&mesh, index as u32, image, reverses, usize::MAX);
             votes.push(
                 (0..n)
@@ -520,12 +603,14 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
         let agreeing = members
             .iter()
             .filter(|&&v| {
-                within_rings(
-                    &mesh,
-                    image_vertex[v as usize],
-                    image[v as usize],
-                    AGREEMENT_RINGS,
-                )
+                rings
+                    .distance(
+                        &mesh,
+                        image_vertex[v as usize],
+                        image[v as usize],
+                        PIECE_RINGS,
+                    )
+                    .is_some()
             })
             .count();
         tracing::trace!(size = members.len(), agreeing, "snapped piece");
