@@ -926,8 +926,9 @@ pub struct DenseMap {
 
 /// Refines the sample images `initial` ([`refine`] in `embedding`, or [`refine_geodesic`]
 /// when `geodesic` is given), extends the result to every vertex ([`extend_to_vertices`], in
-/// `embedding`) and polishes that vertex map on the eigenbasis `eigenvectors` (n × k,
-/// orthonormal under the lumped mass `mass`: [`spectral_polish`]).
+/// `embedding`), polishes that vertex map on the eigenbasis `eigenvectors` (n × k,
+/// orthonormal under the lumped mass `mass`: [`spectral_polish`]) and snaps it onto the
+/// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
