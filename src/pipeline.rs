@@ -272,7 +272,7 @@ pub struct GmdsSummary {
     /// itself (0 where the mesh is not triangulated symmetrically).
     #[serde(default)]
     pub snapped: f64,
-    /// Seconds of the snap.
+    /// Seconds of the snap and of placing the vertices it left free again.
     #[serde(default)]
     pub snap_seconds: f64,
     /// Fraction of vertices v with f(f(v)) within one ring of v.

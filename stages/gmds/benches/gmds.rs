@@ -7,8 +7,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{
-    GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, refine,
-    snap_to_triangulation, spectral_polish,
+    GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, place_free_vertices,
+    refine, snap_to_triangulation, spectral_polish,
 };
 use diffsym_sampler::SamplingParams;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -115,6 +115,21 @@ fn gmds(c: &mut Criterion) {
             let polished = polish();
             group.bench_function("snap of every vertex to the triangulation, N=1000", |b| {
                 b.iter(|| snap_to_triangulation(&surface, &polished.image_vertex))
+            });
+            let snapped = snap_to_triangulation(&surface, &polished.image_vertex);
+            group.bench_function("free vertices placed again after the snap, N=1000", |b| {
+                b.iter(|| {
+                    place_free_vertices(
+                        basis.vectors.as_ref(),
+                        &operators.mass,
+                        &surface,
+                        &snapped.image_vertex,
+                        &snapped.snapped,
+                        &SpectralParams::default(),
+                        Par::Seq,
+                    )
+                    .unwrap()
+                })
             });
         }
     }

@@ -24,7 +24,7 @@ pub mod spectral;
 
 pub use geodesic::{GeodesicSamples, refine_geodesic};
 pub use snap::{Snapped, snap_to_triangulation};
-pub use spectral::{SpectralMap, SpectralParams, spectral_polish};
+pub use spectral::{SpectralMap, SpectralParams, place_free_vertices, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
@@ -914,7 +914,8 @@ pub struct DenseMap {
     /// symmetry ([`snap_to_triangulation`]); 0 where the mesh is not triangulated
     /// symmetrically.
     pub snapped: f64,
-    /// Seconds of the snap.
+    /// Seconds of the snap and of placing the vertices it left free again
+    /// ([`place_free_vertices`]).
     pub snap_seconds: f64,
     /// The vertex map's functional residual, before the snap
     /// ([`diffsym_search::spectral::functional_residual`] on its
@@ -927,8 +928,10 @@ pub struct DenseMap {
 /// Refines the sample images `initial` ([`refine`] in `embedding`, or [`refine_geodesic`]
 /// when `geodesic` is given), extends the result to every vertex ([`extend_to_vertices`], in
 /// `embedding`), polishes that vertex map on the eigenbasis `eigenvectors` (n × k,
-/// orthonormal under the lumped mass `mass`: [`spectral_polish`]) and snaps it onto the
-/// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]).
+/// orthonormal under the lumped mass `mass`: [`spectral_polish`]), snaps it onto the
+/// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]) and
+/// places the vertices left free again with the snapped ones as evidence
+/// ([`place_free_vertices`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1023,7 +1026,21 @@ fn extend_and_polish(
         })
         .collect();
     let snapped = snap.fraction();
-    let image_vertex = snap.image_vertex;
+    // The snapped vertices are exact: a functional map fitted with them places the others
+    // better than the polish, which had only the metric map, could.
+    let (image_vertex, vertices) = if snapped > 0.0 {
+        place_free_vertices(
+            eigenvectors,
+            mass,
+            surface,
+            &snap.image_vertex,
+            &snap.snapped,
+            &SpectralParams::default(),
+            par,
+        )?
+    } else {
+        (snap.image_vertex, vertices)
+    };
     let snap_seconds = clock.elapsed().as_secs_f64();
     let involution = involution_fraction(surface, &image_vertex);
     tracing::debug!(

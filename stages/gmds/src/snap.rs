@@ -11,12 +11,16 @@
 //! whose images the metric map suggests, the map is grown triangle by triangle over the
 //! mesh; steps whose new corner and its image differ in valence or boundary status are
 //! deferred until no other is left. A seed is kept only when its trial region grows without
-//! conflict and with few deferred steps, is not the identity, and stays within two rings of
-//! the metric map. The kept seeds' regions vote, and a vertex takes its combinatorial image
-//! only when the vote is clear, every triangle around it lands on a triangle, nothing else
-//! claims the same image, and its connected piece of snapped vertices lies near the metric
-//! map; everywhere else the metric map stands. On a mesh whose halves are triangulated
-//! differently few steps pass the checks, and the map is left as it was.
+//! conflict and with few deferred steps, is not the identity (nor, on a regular patch, a
+//! shift of it by an edge or two), and stays within two rings of the metric map. The kept
+//! seeds' regions vote, each vertex among the regions that reach it through the fewest
+//! deferred steps (those seeded in its own piece of symmetric triangulation, not beyond a
+//! seam), and a vertex takes its combinatorial image only when the vote is clear, every
+//! triangle around it lands on a triangle, nothing else claims the same image, and its
+//! connected piece of snapped vertices lies near the metric map; everywhere else the metric
+//! map stands (and [`crate::spectral::place_free_vertices`] then places those vertices again
+//! with the snapped ones as evidence). On a mesh whose halves are triangulated differently
+//! few steps pass the checks, and the map is left as it was.
 
 use std::collections::HashMap;
 
@@ -79,6 +83,9 @@ impl Snapped {
 
 const NONE: u32 = u32::MAX;
 
+/// (√5 − 1) / 2: the seeds' stride, as a fraction of the triangle count.
+const GOLDEN_SECTION: f64 = 0.618_033_988_749_895;
+
 /// The mesh's combinatorics: directed edges to their triangles, valences, boundary flags.
 struct Combinatorics<'a> {
     triangles: &'a [[u32; 3]],
@@ -138,6 +145,12 @@ impl<'a> Combinatorics<'a> {
         t.into_iter().find(|&x| x != a && x != b).unwrap_or(t[0])
     }
 
+    /// Whether w is v or lies within two edges of it.
+    fn within_two_rings(&self, v: u32, w: u32) -> bool {
+        let near = |a: u32| a == w || self.neighbours[a as usize].binary_search(&w).is_ok();
+        near(v) || self.neighbours[v as usize].iter().any(|&u| near(u))
+    }
+
     fn alike(&self, v: u32, w: u32) -> bool {
         self.signature[v as usize] == self.signature[w as usize]
     }
@@ -156,6 +169,10 @@ impl<'a> Combinatorics<'a> {
 /// A growing combinatorial map with the means to undo a trial.
 struct Growth {
     image: Vec<u32>,
+    /// Per assigned vertex, how many deferred steps lie on the path that reached it: 0 for
+    /// the seed's own piece of symmetric triangulation, more beyond each spot triangulated
+    /// differently that the growth went through.
+    depth: Vec<u16>,
     contested: Vec<bool>,
     face_stamp: Vec<u32>,
     stamp: u32,
@@ -172,6 +189,7 @@ impl Growth {
     fn new(n: usize, faces: usize) -> Self {
         Self {
             image: vec![NONE; n],
+            depth: vec![0; n],
             contested: vec![false; n],
             face_stamp: vec![0; faces],
             stamp: 0,
@@ -205,7 +223,7 @@ impl Growth {
         self.stamp += 1;
         let t = mesh.triangles[seed as usize];
         for (v, w) in t.into_iter().zip(corners) {
-            self.assign(v, w);
+            self.assign(v, w, 0);
         }
         self.face_stamp[seed as usize] = self.stamp;
         self.queue.clear();
@@ -251,8 +269,9 @@ impl Growth {
             }
             self.face_stamp[across as usize] = self.stamp;
             steps += 1;
+            let depth = self.depth[x as usize].max(self.depth[y as usize]) + u16::from(doubtful);
             match self.image[z as usize] {
-                NONE => self.assign(z, iz),
+                NONE => self.assign(z, iz, depth),
                 current if current == iz => {}
                 _ => {
                     if !self.contested[z as usize] {
@@ -268,9 +287,10 @@ impl Growth {
         }
     }
 
-    fn assign(&mut self, v: u32, w: u32) {
+    fn assign(&mut self, v: u32, w: u32, depth: u16) {
         if self.image[v as usize] == NONE {
             self.image[v as usize] = w;
+            self.depth[v as usize] = depth;
             self.assigned.push(v);
         }
     }
@@ -325,10 +345,11 @@ impl Trial<'_> {
                     let fixed = growth
                         .assigned
                         .iter()
-                        .filter(|&&v| growth.image[v as usize] == v)
+                        .filter(|&&v| mesh.within_two_rings(v, growth.image[v as usize]))
                         .count();
-                    // A region of fixed points is the identity, which every triangulation
-                    // has. Few deferred steps: the region grows over a symmetric
+                    // A region of (nearly) fixed points is the identity, which every
+                    // triangulation has, or on a regular patch a shift of it by an edge or
+                    // two. Few deferred steps: the region grows over a symmetric
                     // triangulation, not a wrong correspondence, whose valences soon stop
                     // matching.
                     if conflicts > 0
@@ -480,14 +501,17 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
     let mut growth = Growth::new(n, triangles.len());
     let mut rings = Rings::new(n);
     let mut reverses_orientation = orientation(&mesh, image_vertex);
-    // Seeds spread over the mesh by a stride coprime to the triangle count.
+    // Seeds spread over the mesh by a stride coprime to the triangle count, near the golden
+    // section of it: files list triangles in spatially coherent order, and the multiples of
+    // such a stride fill the list evenly (a stride near half of it alternated between two
+    // runs of neighbouring triangles, so all seeds fell in two spots).
     let faces = triangles.len();
     let stride = (0..)
-        .map(|k| faces / 2 + 1 + k)
+        .map(|k| (faces as f64 * GOLDEN_SECTION) as usize + k)
         .find(|&s| gcd(s, faces.max(1)) == 1)
         .unwrap_or(1);
     // Each accepted seed grows its own region over the whole mesh; the regions vote.
-    let mut votes: Vec<Vec<u32>> = Vec::new();
+    let mut votes: Vec<Vec<(u32, u16)>> = Vec::new();
     let mut tried = 0;
     let mut index = 0usize;
     for _ in 0..faces {
@@ -517,9 +541,9 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
                 (0..n)
                     .map(|v| {
                         if growth.contested[v] {
-                            NONE
+                            (NONE, 0)
                         } else {
-                            growth.image[v]
+                            (growth.image[v], growth.depth[v])
                         }
                     })
                     .collect(),
@@ -529,16 +553,25 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
         }
     }
     let regions = votes.len();
-    // A vertex's image: the one most regions give it, if at least two do, a third of those
-    // that reach it, and twice as many as give any other.
+    // A vertex's image: among the regions that reach it through the fewest deferred steps,
+    // the one most give it, if at least two do, a third of those, and twice as many as give
+    // any other. A region seeded in the vertex's own piece of symmetric triangulation reaches
+    // it directly; one seeded beyond a seam gets there only through steps whose valences
+    // differ, and what it grows past a seam is often a wrong correspondence.
     let mut ballot: Vec<(u32, usize)> = Vec::with_capacity(regions);
     let image: Vec<u32> = (0..n)
         .map(|v| {
             ballot.clear();
+            let shallowest = votes
+                .iter()
+                .filter(|region| region[v].0 != NONE)
+                .map(|region| region[v].1)
+                .min()
+                .unwrap_or(0);
             let mut reached = 0;
             for region in &votes {
-                let w = region[v];
-                if w == NONE {
+                let (w, depth) = region[v];
+                if w == NONE || depth > shallowest {
                     continue;
                 }
                 reached += 1;
@@ -670,12 +703,24 @@ mod tests {
     /// reflection carries triangles onto triangles; otherwise every cell is split alike and it
     /// does not.
     fn grid(mirrored: bool) -> Surface {
+        grid_with_seam(mirrored, 0..0)
+    }
+
+    /// [`grid`], with the cells left of the middle in the rows of `seam` split in four around
+    /// a centre vertex (numbered after the grid's): a band triangulated differently left and
+    /// right, which the reflection does not preserve, between two pieces it does.
+    fn grid_with_seam(mirrored: bool, seam: std::ops::Range<u32>) -> Surface {
         let at = |i: u32, j: u32| j * SIDE + i;
         let mut triangles = Vec::new();
+        let mut vertices = SIDE * SIDE;
         for j in 0..SIDE - 1 {
             for i in 0..SIDE - 1 {
                 let (v00, v10, v01, v11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
-                if mirrored && i >= (SIDE - 1) / 2 {
+                if seam.contains(&j) && i < (SIDE - 1) / 2 {
+                    let c = vertices;
+                    vertices += 1;
+                    triangles.extend([[v00, v10, c], [v10, v11, c], [v11, v01, c], [v01, v00, c]]);
+                } else if mirrored && i >= (SIDE - 1) / 2 {
                     triangles.push([v00, v10, v01]);
                     triangles.push([v10, v11, v01]);
                 } else {
@@ -684,7 +729,7 @@ mod tests {
                 }
             }
         }
-        Surface::new((SIDE * SIDE) as usize, &triangles)
+        Surface::new(vertices as usize, &triangles)
     }
 
     fn reflection() -> Vec<u32> {
@@ -717,6 +762,39 @@ mod tests {
             "every image exact after the snap"
         );
         assert!(snapped.fraction() == 1.0, "snapped {}", snapped.fraction());
+    }
+
+    #[test]
+    fn pieces_beyond_a_seam_take_the_images_of_their_own_regions() {
+        // Growth from the larger piece below the seam crosses it only by steps whose valences
+        // differ, and what it grows above is a wrong correspondence, the same for all its
+        // regions, which outnumber those seeded above; those, which reach the piece above
+        // directly, must decide there.
+        let seam = 20..23;
+        let surface = grid_with_seam(true, seam.clone());
+        let n = surface.fans.len();
+        let grid_vertices = (SIDE * SIDE) as usize;
+        // The centres have no partner; the metric map sends them to their first neighbour's.
+        let mut metric = near_reflection();
+        let truth = reflection();
+        for c in grid_vertices..n {
+            let corner = surface.neighbours(c as u32).next().unwrap_or(0);
+            metric.push(truth[corner as usize]);
+        }
+        let snapped = snap_to_triangulation(&surface, &metric);
+        let on_seam =
+            |v: usize| v >= grid_vertices || (seam.start..=seam.end).contains(&(v as u32 / SIDE));
+        let wrong = (0..grid_vertices)
+            .filter(|&v| snapped.snapped[v] && snapped.image_vertex[v] != truth[v])
+            .count();
+        assert_eq!(wrong, 0, "vertices snapped onto a wrong image");
+        let off_seam: Vec<usize> = (0..n).filter(|&v| !on_seam(v)).collect();
+        let exact = off_seam.iter().filter(|&&v| snapped.snapped[v]).count();
+        assert!(
+            exact as f64 >= 0.9 * off_seam.len() as f64,
+            "{exact} of the {} vertices off the seam snapped",
+            off_seam.len()
+        );
     }
 
     #[test]

@@ -39,6 +39,11 @@ pub struct SpectralParams {
     /// 2.7 s a map, and pyFM's ZoomOut from the same maps (global nearest neighbours in 100
     /// dimensions) 0.0075 for 15-130 s a mesh.
     pub vertex_rounds: usize,
+    /// Rounds (at least one) of [`place_free_vertices`] after the snap, with C fitted on the
+    /// snapped map.
+    /// Measured (`diffsym run` + `diffsym eval` over TOSCA and SHREC'16): 2 rounds took the
+    /// TOSCA median d_C from 0.0050 to 0.0046 and the kids' (01-14) from 0.0169 to 0.0123.
+    pub free_rounds: usize,
 }
 
 impl Default for SpectralParams {
@@ -47,6 +52,7 @@ impl Default for SpectralParams {
             first: 30,
             step: 5,
             vertex_rounds: 3,
+            free_rounds: 2,
         }
     }
 }
@@ -208,6 +214,74 @@ pub fn spectral_polish(
         rounds,
         seconds,
     })
+}
+
+/// Places again the vertices of `image_vertex` not `fixed`, after the snap: C is fitted on
+/// every vertex (ZoomOut's step, as in [`spectral_polish`]'s vertex rounds), the fixed ones
+/// exact, and each free vertex walks downhill from its image to the place nearest Φ(v) C;
+/// `params.free_rounds` times. Returns every vertex's image as a vertex and as a surface
+/// point (the fixed ones at their vertex).
+pub fn place_free_vertices(
+    vectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    image_vertex: &[u32],
+    fixed: &[bool],
+    params: &SpectralParams,
+    par: Par,
+) -> Result<(Vec<u32>, Vec<SurfacePoint>), GmdsError> {
+    let (n, k) = (vectors.nrows(), vectors.ncols());
+    if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
+        return Err(GmdsError::BadInput(format!(
+            "{} image vertices, {} flags and {} masses for {n} vertices",
+            image_vertex.len(),
+            fixed.len(),
+            mass.len()
+        )));
+    }
+    if let Some(&v) = image_vertex.iter().find(|&&v| v as usize >= n) {
+        return Err(GmdsError::BadInput(format!(
+            "vertex {v} outside the mesh of {n} vertices"
+        )));
+    }
+    let rows = Rows::new(vectors);
+    let mut images = image_vertex.to_vec();
+    let mut targets = Mat::<f64>::zeros(n, k);
+    let mut target = vec![0.0; k];
+    let load = |target: &mut [f64], targets: &Mat<f64>, v: usize| {
+        for (c, t) in target.iter_mut().enumerate() {
+            *t = targets[(v, c)];
+        }
+    };
+    for _ in 0..params.free_rounds.max(1) {
+        let map = fit_on_vertices(vectors, mass, &rows, &images, par)?;
+        matmul(
+            targets.as_mut(),
+            Accum::Replace,
+            vectors,
+            map.as_ref(),
+            1.0,
+            par,
+        );
+        for v in (0..n).filter(|&v| !fixed[v]) {
+            load(&mut target, &targets, v);
+            images[v] = descend(&rows, surface, &target, images[v]).0;
+        }
+    }
+    let mut points = Vec::with_capacity(n);
+    for v in 0..n {
+        let point = if fixed[v] {
+            surface.vertex_point(images[v])
+        } else {
+            load(&mut target, &targets, v);
+            closest_point(&rows, surface, &target, images[v])
+                .or_else(|| surface.vertex_point(images[v]))
+        };
+        points.push(point.ok_or_else(|| {
+            GmdsError::BadInput(format!("vertex {} is on no triangle", images[v]))
+        })?);
+    }
+    Ok((images, points))
 }
 
 /// C (size × size) minimising ‖Φ_S C − Φ_{f(S)}‖ over the samples, by the normal equations

@@ -362,6 +362,66 @@ fn the_spectral_polish_pulls_a_half_wrong_map_back_to_the_mirror() {
 }
 
 #[test]
+fn free_vertices_are_placed_again_from_the_exact_fixed_ones() {
+    let s = setup();
+    let n = s.positions.len();
+    // Two vertices in three exact and fixed (a snap's output); the third, free, an edge
+    // off: sent to a neighbour of its mirror image, as a metric map is.
+    let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
+    let damaged: Vec<u32> = (0..n)
+        .map(|v| {
+            let w = s.mirror[v];
+            if fixed[v] {
+                w
+            } else {
+                s.surface.neighbours(w).next().unwrap_or(w)
+            }
+        })
+        .collect();
+    let exact_before = (0..n)
+        .filter(|&v| !fixed[v] && damaged[v] == s.mirror[v])
+        .count();
+    assert_eq!(exact_before, 0);
+    let (images, points) = diffsym_gmds::place_free_vertices(
+        s.eigenvectors.as_ref(),
+        &s.mass,
+        &s.surface,
+        &damaged,
+        &fixed,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    assert_eq!(points.len(), n);
+    on_surface(&s, &points);
+    for v in (0..n).filter(|&v| fixed[v]) {
+        assert_eq!(images[v], damaged[v], "fixed vertex {v} moved");
+    }
+    let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
+    let exact =
+        free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64;
+    let vertices: Vec<u32> = (0..n as u32).collect();
+    let error = point_error(&s, &vertices, &points);
+    eprintln!("free vertices: exact 0.000 -> {exact:.3}, mirror error {error:.4} sqrt(area)");
+    // Measured: 0.000 -> 1.000 exact, error 0.0000 √area.
+    assert!(exact > 0.99, "{exact} of the free vertices exact");
+    assert!(error < 0.001, "{error}");
+    // Inputs of the wrong size are errors, not panics.
+    assert!(
+        diffsym_gmds::place_free_vertices(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &damaged,
+            &fixed[..n - 1],
+            &Default::default(),
+            Par::Seq,
+        )
+        .is_err()
+    );
+}
+
+#[test]
 fn the_spectral_polish_rejects_inputs_that_do_not_fit() {
     let s = setup();
     let n = s.positions.len();
