@@ -22,8 +22,6 @@
 //! with the snapped ones as evidence). On a mesh whose halves are triangulated differently
 //! few steps pass the checks, and the map is left as it was.
 
-use std::collections::HashMap;
-
 use crate::Surface;
 
 /// Steps a trial growth takes before its seed is judged.
@@ -89,9 +87,10 @@ const GOLDEN_SECTION: f64 = 0.618_033_988_749_895;
 /// The mesh's combinatorics: directed edges to their triangles, valences, boundary flags.
 struct Combinatorics<'a> {
     triangles: &'a [[u32; 3]],
-    /// Directed edge (a, b), as it runs in its triangle's corner order, to that triangle;
-    /// [`NONE`] where two triangles run the same way (a non-manifold or flipped spot).
-    directed: HashMap<(u32, u32), u32>,
+    /// Per vertex a, each directed edge a → b, as it runs in its triangle's corner order,
+    /// with that triangle; [`NONE`] where two triangles run the same way (a non-manifold or
+    /// flipped spot). A short list per vertex, scanned: far faster than hashing the pair.
+    directed: Vec<Vec<(u32, u32)>>,
     /// Per vertex: its valence and boundary status, which a vertex and its image share.
     signature: Vec<u64>,
     neighbours: Vec<Vec<u32>>,
@@ -99,15 +98,16 @@ struct Combinatorics<'a> {
 
 impl<'a> Combinatorics<'a> {
     fn new(n: usize, triangles: &'a [[u32; 3]]) -> Self {
-        let mut directed = HashMap::with_capacity(triangles.len() * 3);
+        let mut directed: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n];
         let mut neighbours = vec![Vec::new(); n];
         for (f, t) in triangles.iter().enumerate() {
             for c in 0..3 {
                 let (a, b) = (t[c], t[(c + 1) % 3]);
-                directed
-                    .entry((a, b))
-                    .and_modify(|g| *g = NONE)
-                    .or_insert(f as u32);
+                let out = &mut directed[a as usize];
+                match out.iter_mut().find(|(to, _)| *to == b) {
+                    Some((_, face)) => *face = NONE,
+                    None => out.push((b, f as u32)),
+                }
                 neighbours[a as usize].push(b);
                 neighbours[b as usize].push(a);
             }
@@ -118,10 +118,12 @@ impl<'a> Combinatorics<'a> {
         }
         let valence: Vec<u64> = neighbours.iter().map(|l| l.len() as u64).collect();
         let mut boundary = vec![false; n];
-        for &(a, b) in directed.keys() {
-            if !directed.contains_key(&(b, a)) {
-                boundary[a as usize] = true;
-                boundary[b as usize] = true;
+        for (a, out) in directed.iter().enumerate() {
+            for &(b, _) in out {
+                if !directed[b as usize].iter().any(|&(to, _)| to as usize == a) {
+                    boundary[a] = true;
+                    boundary[b as usize] = true;
+                }
             }
         }
         let signature = (0..n)
@@ -137,7 +139,11 @@ impl<'a> Combinatorics<'a> {
 
     /// The triangle in which the directed edge a → b runs, if exactly one does.
     fn triangle(&self, a: u32, b: u32) -> Option<u32> {
-        self.directed.get(&(a, b)).copied().filter(|&f| f != NONE)
+        self.directed[a as usize]
+            .iter()
+            .find(|&&(to, _)| to == b)
+            .map(|&(_, face)| face)
+            .filter(|&f| f != NONE)
     }
 
     fn third(&self, face: u32, a: u32, b: u32) -> u32 {
@@ -244,6 +250,13 @@ impl Growth {
                 },
             };
             if steps >= limit {
+                break;
+            }
+            // A trial already doomed (a conflict, or more deferred steps than it may have
+            // once grown to its limit) stops here: the judgement would refuse it anyway.
+            if limit != usize::MAX
+                && (!self.newly_contested.is_empty() || self.deferred * DEFERRED_PER > limit + 3)
+            {
                 break;
             }
             let Some(across) = mesh.triangle(y, x) else {
