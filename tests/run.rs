@@ -603,3 +603,62 @@ fn assert_succeeded(output: &std::process::Output) {
 fn read_summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
 }
+
+/// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
+/// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
+/// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0040, largest david1 0.0214) and
+/// ≤ 0.01 over the glued kids 01-14 (measured 0.0087); of the kids, at most the 2 measured
+/// (kid09 and kid12, whose maps are wrong) may lie above 0.05, so a regression fails here.
+#[test]
+fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
+    let Some(data) = data() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let cache = tempfile::tempdir().unwrap();
+    let output = diffsym()
+        .arg("run")
+        .arg(data.join("tosca"))
+        .arg(data.join("shrec16"))
+        .arg("--out")
+        .arg(out.path())
+        .arg("--cache")
+        .arg(cache.path())
+        .output()
+        .unwrap();
+    assert_succeeded(&output);
+    let eval = diffsym()
+        .args(["eval", "--json", "--data"])
+        .arg(&data)
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let d_c = |set: &str, except: Option<&str>| -> Vec<f64> {
+        let mut all: Vec<f64> = scored["meshes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| {
+                let name = m["name"].as_str().unwrap();
+                name.starts_with(set) && except.is_none_or(|e| !name.ends_with(e))
+            })
+            .map(|m| m["score"]["d_c"].as_f64().unwrap())
+            .collect();
+        all.sort_by(f64::total_cmp);
+        all
+    };
+    let median = |v: &[f64]| (v[(v.len() - 1) / 2] + v[v.len() / 2]) / 2.0;
+    let tosca = d_c("tosca/", None);
+    let kids = d_c("shrec16/", Some("kid00.off"));
+    assert_eq!((tosca.len(), kids.len()), (12, 14), "{scored}");
+    eprintln!("TOSCA d_C {tosca:.4?}\nkids 01-14 d_C {kids:.4?}");
+    assert!(median(&tosca) <= 0.005, "TOSCA median {}", median(&tosca));
+    assert!(tosca.iter().all(|&d| d <= 0.05), "TOSCA {tosca:?}");
+    assert!(median(&kids) <= 0.01, "kids median {}", median(&kids));
+    let above = kids.iter().filter(|&&d| d > 0.05).count();
+    assert!(above <= 2, "{above} kids above 0.05: {kids:?}");
+}

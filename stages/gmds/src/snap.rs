@@ -17,9 +17,11 @@
 //! deferred steps (those seeded in its own piece of symmetric triangulation, not beyond a
 //! seam), and a vertex takes its combinatorial image only when the vote is clear, every
 //! triangle around it lands on a triangle, nothing else claims the same image, and its
-//! connected piece of snapped vertices lies near the metric map; everywhere else the metric
-//! map stands (and [`crate::spectral::place_free_vertices`] then places those vertices again
-//! with the snapped ones as evidence). On a mesh whose halves are triangulated differently
+//! connected piece of snapped vertices lies near the metric map. From the vertices so
+//! accepted, which are exact, the map then grows once more over steps whose valences match,
+//! into parts the regions reached only patchily. Everywhere else the metric map stands (and
+//! [`crate::spectral::place_free_vertices`] then places those vertices again with the
+//! snapped ones as evidence). On a mesh whose halves are triangulated differently
 //! few steps pass the checks, and the map is left as it was.
 
 use crate::Surface;
@@ -237,14 +239,53 @@ impl Growth {
         self.deferred = 0;
         self.queue
             .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+        self.spread(mesh, reverses, limit, true);
+    }
+
+    /// Grows the map from the vertices `accepted`, whose images `image` are taken as
+    /// exact, over steps whose new corner matches its image in valence and boundary only.
+    fn grow_from(
+        &mut self,
+        mesh: &Combinatorics<'_>,
+        image: &[u32],
+        accepted: &[bool],
+        reverses: bool,
+    ) {
+        self.stamp += 1;
+        self.queue.clear();
+        self.doubtful.clear();
+        self.deferred = 0;
+        for (v, (&w, &a)) in image.iter().zip(accepted).enumerate() {
+            if a {
+                self.assign(v as u32, w, 0);
+            }
+        }
+        for (f, t) in mesh.triangles.iter().enumerate() {
+            if t.iter().all(|&v| accepted.get(v as usize) == Some(&true)) {
+                self.face_stamp[f] = self.stamp;
+                self.queue
+                    .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+            }
+        }
+        self.spread(mesh, reverses, usize::MAX, false);
+    }
+
+    /// Takes the queued steps, at most `limit`. Steps whose new corner and its image differ
+    /// in valence or boundary are deferred: with `take_deferred`, taken when no other step is
+    /// left (near a spot triangulated differently, the region arrives from every side first,
+    /// and a wrong step there reaches little), else never.
+    fn spread(
+        &mut self,
+        mesh: &Combinatorics<'_>,
+        reverses: bool,
+        limit: usize,
+        take_deferred: bool,
+    ) {
         let mut steps = 0;
-        // Steps whose new corner and its image differ in valence or boundary wait until no
-        // other step is left: near a spot triangulated differently, the region arrives from
-        // every side first, and a wrong step there reaches little.
         loop {
             let (x, y, doubtful) = match self.queue.pop_front() {
                 Some((x, y)) => (x, y, false),
-                None => match self.doubtful.pop_front() {
+                None => match self.doubtful.pop_front().filter(|_| take_deferred) {
                     Some((x, y)) => (x, y, true),
                     None => break,
                 },
@@ -277,7 +318,9 @@ impl Growth {
             let iz = mesh.third(image_face, ix, iy);
             if !doubtful && !mesh.alike(z, iz) {
                 self.deferred += 1;
-                self.doubtful.push_back((x, y));
+                if take_deferred {
+                    self.doubtful.push_back((x, y));
+                }
                 continue;
             }
             self.face_stamp[across as usize] = self.stamp;
@@ -572,7 +615,7 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
     // it directly; one seeded beyond a seam gets there only through steps whose valences
     // differ, and what it grows past a seam is often a wrong correspondence.
     let mut ballot: Vec<(u32, usize)> = Vec::with_capacity(regions);
-    let image: Vec<u32> = (0..n)
+    let mut image: Vec<u32> = (0..n)
         .map(|v| {
             ballot.clear();
             let shallowest = votes
@@ -666,16 +709,20 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
             }
         }
     }
-    let mut claims = vec![0u32; n];
-    for v in 0..n {
-        if snapped[v] {
-            claims[image[v] as usize] += 1;
+    drop_double_claims(&image, &mut snapped);
+    // The accepted vertices are exact. From them the map grows once more, over steps whose
+    // valences match only: into parts the regions reached patchily (past seams, in several
+    // versions), where the votes were mostly right but too few triangles landed. A vertex
+    // this growth contests, or whose image it claims twice, is dropped.
+    if let Some(reverses) = reverses_orientation {
+        growth.grow_from(&mesh, &image, &snapped, reverses);
+        for v in 0..n {
+            let w = growth.image[v];
+            snapped[v] = w != NONE && !growth.contested[v];
+            image[v] = if snapped[v] { w } else { NONE };
         }
-    }
-    for v in 0..n {
-        if snapped[v] && claims[image[v] as usize] > 1 {
-            snapped[v] = false;
-        }
+        growth.undo();
+        drop_double_claims(&image, &mut snapped);
     }
     let image_vertex: Vec<u32> = (0..n)
         .map(|v| {
@@ -699,6 +746,21 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
         "snap to the triangulation's symmetry"
     );
     result
+}
+
+/// Unsnaps every vertex whose image another snapped vertex shares.
+fn drop_double_claims(image: &[u32], snapped: &mut [bool]) {
+    let mut claims = vec![0u32; image.len()];
+    for (v, &w) in image.iter().enumerate() {
+        if snapped[v] {
+            claims[w as usize] += 1;
+        }
+    }
+    for (v, &w) in image.iter().enumerate() {
+        if snapped[v] && claims[w as usize] > 1 {
+            snapped[v] = false;
+        }
+    }
 }
 
 fn gcd(a: usize, b: usize) -> usize {
