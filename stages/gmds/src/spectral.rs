@@ -42,7 +42,8 @@ pub struct SpectralParams {
     /// Rounds (at least one) of [`place_free_vertices`] after the snap, with C fitted on the
     /// snapped map.
     /// Measured (`diffsym run` + `diffsym eval` over TOSCA and SHREC'16): 2 rounds took the
-    /// TOSCA median d_C from 0.0050 to 0.0046 and the kids' (01-14) from 0.0169 to 0.0123.
+    /// TOSCA median d_C from 0.0050 to 0.0046 and the kids' (01-14) from 0.0169 to 0.0123
+    /// (before the snap's last growth from its accepted vertices); 4 rounds: 0.0044, 0.0123.
     pub free_rounds: usize,
 }
 
