@@ -606,8 +606,8 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
 /// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
-/// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0040, largest david1 0.0214) and
-/// ≤ 0.01 over the glued kids 01-14 (measured 0.0087); of the kids, at most the 2 measured
+/// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0037, largest david1 0.0214) and
+/// ≤ 0.01 over the glued kids 01-14 (measured 0.0055); of the kids, at most the 2 measured
 /// (kid09 and kid12, whose maps are wrong) may lie above 0.05, so a regression fails here.
 #[test]
 fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {

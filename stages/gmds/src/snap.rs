@@ -18,8 +18,9 @@
 //! seam), and a vertex takes its combinatorial image only when the vote is clear, every
 //! triangle around it lands on a triangle, nothing else claims the same image, and its
 //! connected piece of snapped vertices lies near the metric map. From the vertices so
-//! accepted, which are exact, the map then grows once more over steps whose valences match,
-//! into parts the regions reached only patchily. Everywhere else the metric map stands (and
+//! accepted, which are exact, the map then grows once more, over steps whose valences match
+//! or whose new corner gets the image the vote gave it, into parts the regions reached only
+//! patchily. Everywhere else the metric map stands (and
 //! [`crate::spectral::place_free_vertices`] then places those vertices again with the
 //! snapped ones as evidence). On a mesh whose halves are triangulated differently
 //! few steps pass the checks, and the map is left as it was.
@@ -174,6 +175,18 @@ impl<'a> Combinatorics<'a> {
     }
 }
 
+/// What a growth does with a step whose new corner and its image differ in valence or
+/// boundary.
+#[derive(Debug, Clone, Copy)]
+enum Deferral<'a> {
+    /// Takes it when no other step is left: near a spot triangulated differently, the region
+    /// arrives from every side first, and a wrong step there reaches little.
+    Last,
+    /// Takes it only where these images (the regions' vote) give the new corner the same
+    /// image: two lines of evidence agree.
+    WhereVoted(&'a [u32]),
+}
+
 /// A growing combinatorial map with the means to undo a trial.
 struct Growth {
     image: Vec<u32>,
@@ -239,11 +252,12 @@ impl Growth {
         self.deferred = 0;
         self.queue
             .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
-        self.spread(mesh, reverses, limit, true);
+        self.spread(mesh, reverses, limit, Deferral::Last);
     }
 
     /// Grows the map from the vertices `accepted`, whose images `image` are taken as
-    /// exact, over steps whose new corner matches its image in valence and boundary only.
+    /// exact, over steps whose new corner matches its image in valence and boundary, or
+    /// else gets the image the regions' vote gave it (`image` where not accepted).
     fn grow_from(
         &mut self,
         mesh: &Combinatorics<'_>,
@@ -267,25 +281,23 @@ impl Growth {
                     .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
             }
         }
-        self.spread(mesh, reverses, usize::MAX, false);
+        self.spread(mesh, reverses, usize::MAX, Deferral::WhereVoted(image));
     }
 
-    /// Takes the queued steps, at most `limit`. Steps whose new corner and its image differ
-    /// in valence or boundary are deferred: with `take_deferred`, taken when no other step is
-    /// left (near a spot triangulated differently, the region arrives from every side first,
-    /// and a wrong step there reaches little), else never.
+    /// Takes the queued steps, at most `limit`; steps whose new corner and its image differ
+    /// in valence or boundary as `deferral` says.
     fn spread(
         &mut self,
         mesh: &Combinatorics<'_>,
         reverses: bool,
         limit: usize,
-        take_deferred: bool,
+        deferral: Deferral<'_>,
     ) {
         let mut steps = 0;
         loop {
             let (x, y, doubtful) = match self.queue.pop_front() {
                 Some((x, y)) => (x, y, false),
-                None => match self.doubtful.pop_front().filter(|_| take_deferred) {
+                None => match self.doubtful.pop_front() {
                     Some((x, y)) => (x, y, true),
                     None => break,
                 },
@@ -317,11 +329,15 @@ impl Growth {
             let z = mesh.third(across, x, y);
             let iz = mesh.third(image_face, ix, iy);
             if !doubtful && !mesh.alike(z, iz) {
-                self.deferred += 1;
-                if take_deferred {
-                    self.doubtful.push_back((x, y));
+                match deferral {
+                    Deferral::Last => {
+                        self.deferred += 1;
+                        self.doubtful.push_back((x, y));
+                        continue;
+                    }
+                    Deferral::WhereVoted(votes) if votes.get(z as usize) == Some(&iz) => {}
+                    Deferral::WhereVoted(_) => continue,
                 }
-                continue;
             }
             self.face_stamp[across as usize] = self.stamp;
             steps += 1;
@@ -711,9 +727,10 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
     }
     drop_double_claims(&image, &mut snapped);
     // The accepted vertices are exact. From them the map grows once more, over steps whose
-    // valences match only: into parts the regions reached patchily (past seams, in several
-    // versions), where the votes were mostly right but too few triangles landed. A vertex
-    // this growth contests, or whose image it claims twice, is dropped.
+    // valences match or whose new corner gets the image the vote gave it: into parts the
+    // regions reached patchily (past seams, in several versions), where the votes were
+    // mostly right but too few triangles landed. A vertex this growth contests, or whose
+    // image it claims twice, is dropped.
     if let Some(reverses) = reverses_orientation {
         growth.grow_from(&mesh, &image, &snapped, reverses);
         for v in 0..n {
