@@ -341,7 +341,9 @@ impl Growth {
             }
             self.face_stamp[across as usize] = self.stamp;
             steps += 1;
-            let depth = self.depth[x as usize].max(self.depth[y as usize]) + u16::from(doubtful);
+            let depth = self.depth[x as usize]
+                .max(self.depth[y as usize])
+                .saturating_add(u16::from(doubtful));
             match self.image[z as usize] {
                 NONE => self.assign(z, iz, depth),
                 current if current == iz => {}
