@@ -447,6 +447,13 @@ fn a_geodesic_run_refines_in_the_geodesic_metric_and_finds_the_null_pose_reflect
 
 /// `diffsym eval --json` of a results folder: d_C of its first mesh, and the whole report.
 fn first_d_c(data: &Path, out: &Path) -> (f64, serde_json::Value) {
+    let scored = eval_json(data, out);
+    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
+    (d_c, scored)
+}
+
+/// `diffsym eval --json` of a results folder against the ground truth under `data`.
+fn eval_json(data: &Path, out: &Path) -> serde_json::Value {
     let eval = diffsym()
         .args(["eval", "--json", "--data"])
         .arg(data)
@@ -458,9 +465,7 @@ fn first_d_c(data: &Path, out: &Path) -> (f64, serde_json::Value) {
         "{}",
         String::from_utf8_lossy(&eval.stderr)
     );
-    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
-    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
-    (d_c, scored)
+    serde_json::from_slice(&eval.stdout).unwrap()
 }
 
 /// Writes the built-in demo figure (subdivision `level`: 4 gives 2,562 vertices) as OFF.
@@ -625,18 +630,7 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
         .output()
         .unwrap();
     assert_succeeded(&output);
-    let eval = diffsym()
-        .args(["eval", "--json", "--data"])
-        .arg(&data)
-        .arg(out.path())
-        .output()
-        .unwrap();
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
-    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let scored = eval_json(&data, out.path());
     let d_c = |set: &str, except: Option<&str>| -> Vec<f64> {
         let mut all: Vec<f64> = scored["meshes"]
             .as_array()
