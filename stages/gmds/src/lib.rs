@@ -1012,19 +1012,6 @@ fn extend_and_polish(
     .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     let clock = Instant::now();
     let snap = snap_to_triangulation(surface, &polished.image_vertex);
-    let vertices: Vec<SurfacePoint> = polished
-        .vertices
-        .into_iter()
-        .zip(&snap.snapped)
-        .zip(&snap.image_vertex)
-        .map(|((point, &snapped), &image)| {
-            if snapped {
-                surface.vertex_point(image).unwrap_or(point)
-            } else {
-                point
-            }
-        })
-        .collect();
     let snapped = snap.fraction();
     // The snapped vertices are exact: a functional map fitted with them places the others
     // better than the polish, which had only the metric map, could.
@@ -1039,7 +1026,7 @@ fn extend_and_polish(
             par,
         )?
     } else {
-        (snap.image_vertex, vertices)
+        (snap.image_vertex, polished.vertices)
     };
     let snap_seconds = clock.elapsed().as_secs_f64();
     let involution = involution_fraction(surface, &image_vertex);

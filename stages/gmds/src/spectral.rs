@@ -177,14 +177,9 @@ pub fn spectral_polish(
     };
     let mut all_targets = targets_of(&map);
     let mut target = vec![0.0; k];
-    let load = |target: &mut [f64], all: &Mat<f64>, v: usize| {
-        for (c, t) in target.iter_mut().enumerate() {
-            *t = all[(v, c)];
-        }
-    };
     let mut image_vertex: Vec<u32> = (0..n)
         .map(|v| {
-            load(&mut target, &all_targets, v);
+            load_row(&mut target, &all_targets, v);
             let from_sample = owner[v].map_or(initial[v], |i| images[i as usize]);
             let start = better_start(&rows, &target, initial[v], from_sample);
             descend(&rows, surface, &target, start).0
@@ -194,13 +189,13 @@ pub fn spectral_polish(
         all_targets = targets_of(&fit_on_vertices(vectors, mass, &rows, &image_vertex, par)?);
         rounds += 1;
         for (v, image) in image_vertex.iter_mut().enumerate() {
-            load(&mut target, &all_targets, v);
+            load_row(&mut target, &all_targets, v);
             *image = descend(&rows, surface, &target, *image).0;
         }
     }
     let mut vertices = Vec::with_capacity(n);
     for (v, &vertex) in image_vertex.iter().enumerate() {
-        load(&mut target, &all_targets, v);
+        load_row(&mut target, &all_targets, v);
         vertices.push(
             closest_point(&rows, surface, &target, vertex)
                 .or_else(|| surface.vertex_point(vertex))
@@ -249,11 +244,6 @@ pub fn place_free_vertices(
     let mut images = image_vertex.to_vec();
     let mut targets = Mat::<f64>::zeros(n, k);
     let mut target = vec![0.0; k];
-    let load = |target: &mut [f64], targets: &Mat<f64>, v: usize| {
-        for (c, t) in target.iter_mut().enumerate() {
-            *t = targets[(v, c)];
-        }
-    };
     for _ in 0..params.free_rounds.max(1) {
         let map = fit_on_vertices(vectors, mass, &rows, &images, par)?;
         matmul(
@@ -265,7 +255,7 @@ pub fn place_free_vertices(
             par,
         );
         for v in (0..n).filter(|&v| !fixed[v]) {
-            load(&mut target, &targets, v);
+            load_row(&mut target, &targets, v);
             images[v] = descend(&rows, surface, &target, images[v]).0;
         }
     }
@@ -274,7 +264,7 @@ pub fn place_free_vertices(
         let point = if fixed[v] {
             surface.vertex_point(images[v])
         } else {
-            load(&mut target, &targets, v);
+            load_row(&mut target, &targets, v);
             closest_point(&rows, surface, &target, images[v])
                 .or_else(|| surface.vertex_point(images[v]))
         };
@@ -283,6 +273,13 @@ pub fn place_free_vertices(
         })?);
     }
     Ok((images, points))
+}
+
+/// Copies row `v` of `rows` into `target`.
+fn load_row(target: &mut [f64], rows: &Mat<f64>, v: usize) {
+    for (c, t) in target.iter_mut().enumerate() {
+        *t = rows[(v, c)];
+    }
 }
 
 /// C (size × size) minimising ‖Φ_S C − Φ_{f(S)}‖ over the samples, by the normal equations
