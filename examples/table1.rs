@@ -465,51 +465,40 @@ impl Runner {
                 })
                 .collect()
         };
-        // As the pipeline chooses: the best few non-identity symmetries screened, the ones
-        // whose screened maps are nearest a functional isometry refined, and of those the one
-        // whose dense map is.
-        let mut screened: Vec<(&Symmetry, f64)> = Vec::new();
-        for s in result
+        // As the pipeline chooses (`diffsym_gmds::choose_dense_maps`): the best few
+        // non-identity symmetries screened, the ones whose screened maps are nearest a
+        // functional isometry refined, and of those the best dense map.
+        let candidates = result
             .symmetries
             .iter()
             .skip(1)
-            .take(diffsym::pipeline::DEFAULT_SCREEN)
-        {
-            let residual = diffsym_gmds::screen(
-                &embedding,
-                p.spectrum.basis.vectors.as_ref(),
-                &surface,
-                sources,
-                &sampling.cell_area,
-                &coarse_map(s)?,
-                &GmdsParams::default(),
-                Par::Seq,
-            )?
-            .functional_residual;
-            screened.push((s, residual));
-        }
-        screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.id.cmp(&b.0.id)));
-        let mut chosen: Option<(&Symmetry, diffsym_gmds::DenseMap)> = None;
-        for &(s, _) in screened.iter().take(diffsym::pipeline::DEFAULT_REFINE) {
-            let dense = diffsym_gmds::dense_map(
-                &embedding,
-                geodesic,
-                p.spectrum.basis.vectors.as_ref(),
-                &p.spectrum.operators.mass,
-                &mesh.positions,
-                &surface,
-                sources,
-                &coarse_map(s)?,
-                &GmdsParams::default(),
-                Par::Seq,
-            )?;
-            if chosen
-                .as_ref()
-                .is_none_or(|(_, best)| dense.functional_residual < best.functional_residual)
-            {
-                chosen = Some((s, dense));
-            }
-        }
+            .map(|s| Ok((s.id, coarse_map(s)?)))
+            .collect::<Result<Vec<_>, Table1Error>>()?;
+        let data = diffsym_gmds::MeshData {
+            embedding: &embedding,
+            geodesic,
+            eigenvectors: p.spectrum.basis.vectors.as_ref(),
+            mass: &p.spectrum.operators.mass,
+            positions: &mesh.positions,
+            surface: &surface,
+            sources,
+            cell_area: &sampling.cell_area,
+        };
+        let selection = diffsym_gmds::Selection {
+            refine: diffsym::pipeline::DEFAULT_REFINE,
+            screen: diffsym::pipeline::DEFAULT_SCREEN,
+        };
+        let chosen = diffsym_gmds::choose_dense_maps(
+            data,
+            &candidates,
+            selection,
+            &GmdsParams::default(),
+            Par::Seq,
+        )?
+        .maps
+        .into_iter()
+        .next()
+        .and_then(|(id, dense)| Some((result.symmetries.iter().find(|s| s.id == id)?, dense)));
         let (chosen, dense) =
             chosen.ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
         let coarse_images: Vec<u32> = sampling

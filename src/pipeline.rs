@@ -774,16 +774,13 @@ pub fn run_stream(
             // Screen the best few candidates; refine the ones nearest a functional isometry,
             // best first, from their coarse maps (the refinement repeats the screen's coarse
             // level exactly, so its stress and d_C "before" are the coarse map's).
-            let mut screened = Vec::new();
-            if options.refine > 0 {
-                for symmetry in m
-                    .result
-                    .symmetries
-                    .iter()
-                    .skip(1)
-                    .take(options.screen.max(options.refine))
-                {
-                    let initial: Vec<SurfacePoint> = symmetry
+            let candidates = m
+                .result
+                .symmetries
+                .iter()
+                .skip(1)
+                .map(|symmetry| {
+                    let initial = symmetry
                         .dense_map
                         .iter()
                         .map(|&q| {
@@ -791,46 +788,32 @@ pub fn run_stream(
                                 StageError::msg(format!("sample {q} is on no triangle"))
                             })
                         })
-                        .collect::<Result<_, _>>()?;
-                    let candidate = diffsym_gmds::screen(
-                        &embedding,
-                        m.solved.spectrum.basis.vectors.as_ref(),
-                        &surface,
-                        sources,
-                        &m.sampling.cell_area,
-                        &initial,
-                        &options.gmds,
-                        Par::Seq,
-                    )?;
-                    screened.push((symmetry.id, candidate.functional_residual, initial));
-                }
-            }
-            screened.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-            let mut maps = Vec::new();
-            for (id, _, initial) in screened.iter().take(options.refine) {
-                let map = diffsym_gmds::dense_map(
-                    &embedding,
-                    geodesic,
-                    m.solved.spectrum.basis.vectors.as_ref(),
-                    &m.solved.spectrum.operators.mass,
-                    &mesh.positions,
-                    &surface,
-                    sources,
-                    initial,
-                    &options.gmds,
-                    Par::Seq,
-                )?;
-                maps.push((*id, map));
-            }
-            // The best map: the refined one nearest a functional isometry, measured again on
-            // the refined map (measured: kid05 0.194 → 0.024, no other of the 27 shared meshes
-            // changed by more than 0.0002).
-            maps.sort_by(|a, b| {
-                a.1.functional_residual
-                    .total_cmp(&b.1.functional_residual)
-                    .then(a.0.cmp(&b.0))
-            });
-            let residuals = screened.iter().map(|(id, r, _)| (*id, *r)).collect();
+                        .collect::<Result<Vec<SurfacePoint>, _>>()?;
+                    Ok((symmetry.id, initial))
+                })
+                .collect::<Result<Vec<_>, StageError>>()?;
+            let data = diffsym_gmds::MeshData {
+                embedding: &embedding,
+                geodesic,
+                eigenvectors: m.solved.spectrum.basis.vectors.as_ref(),
+                mass: &m.solved.spectrum.operators.mass,
+                positions: &mesh.positions,
+                surface: &surface,
+                sources,
+                cell_area: &m.sampling.cell_area,
+            };
+            let selection = diffsym_gmds::Selection {
+                refine: options.refine,
+                screen: options.screen,
+            };
+            let chosen = diffsym_gmds::choose_dense_maps(
+                data,
+                &candidates,
+                selection,
+                &options.gmds,
+                Par::Seq,
+            )?;
+            let (maps, residuals) = (chosen.maps, chosen.residuals);
             Ok::<_, StageError>(RefinedMesh {
                 symmetric: m,
                 embedding,

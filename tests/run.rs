@@ -612,8 +612,9 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
 /// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
 /// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0037, largest david1 0.0214) and
-/// ≤ 0.01 over the glued kids 01-14 (measured 0.0055); of the kids, at most the 2 measured
-/// (kid09 and kid12, whose maps are wrong) may lie above 0.05, so a regression fails here.
+/// ≤ 0.01 over the glued kids 01-14 (measured 0.0055); of the kids, at most the one measured
+/// (kid12, where no candidate of the search is the reflection) may lie above 0.05, so a
+/// regression fails here.
 #[test]
 fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     let Some(data) = data() else { return };
@@ -654,5 +655,5 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     assert!(tosca.iter().all(|&d| d <= 0.05), "TOSCA {tosca:?}");
     assert!(median(&kids) <= 0.01, "kids median {}", median(&kids));
     let above = kids.iter().filter(|&&d| d > 0.05).count();
-    assert!(above <= 2, "{above} kids above 0.05: {kids:?}");
+    assert!(above <= 1, "{above} kids above 0.05: {kids:?}");
 }

@@ -18,10 +18,12 @@
 
 use std::time::Instant;
 
+pub mod choice;
 pub mod geodesic;
 pub mod snap;
 pub mod spectral;
 
+pub use choice::{Chosen, MeshData, Selection, choose_dense_maps};
 pub use geodesic::{GeodesicSamples, refine_geodesic};
 pub use snap::{Snapped, snap_to_triangulation};
 pub use spectral::{SpectralMap, SpectralParams, place_free_vertices, spectral_polish};

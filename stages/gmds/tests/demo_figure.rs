@@ -575,3 +575,70 @@ fn screening_scores_the_coarse_reflection_above_a_fold() {
     assert!(fold.functional_residual > 0.2);
     assert!(mirror_error(&s, &reflection.images) < mirror_error(&s, &s.coarse_images));
 }
+
+#[test]
+fn the_selection_doubles_only_when_no_dense_map_is_confirmed() {
+    let s = setup();
+    // A wrong candidate GMDS cannot repair: the identity, a fixed point of the stress whose
+    // functional residual (0) is lower than the reflection's, and which the snap refuses.
+    let identity: Vec<SurfacePoint> = s
+        .sources
+        .iter()
+        .map(|&v| s.surface.vertex_point(v).unwrap())
+        .collect();
+    let data = diffsym_gmds::MeshData {
+        embedding: &s.embedding,
+        geodesic: None,
+        eigenvectors: s.eigenvectors.as_ref(),
+        mass: &s.mass,
+        positions: &s.positions,
+        surface: &s.surface,
+        sources: &s.sources,
+        cell_area: &s.cell_area,
+    };
+    let one = diffsym_gmds::Selection {
+        refine: 1,
+        screen: 1,
+    };
+    let choose = |candidates: &[(usize, Vec<SurfacePoint>)]| {
+        diffsym_gmds::choose_dense_maps(data, candidates, one, &GmdsParams::default(), Par::Seq)
+            .unwrap()
+    };
+    let reflection = s.coarse_images.clone();
+    // The reflection first: its dense map is confirmed, nothing more is screened or refined.
+    let chosen = choose(&[(1, reflection.clone()), (2, identity.clone())]);
+    let ids = |c: &diffsym_gmds::Chosen| c.maps.iter().map(|(id, _)| *id).collect::<Vec<_>>();
+    let snapped: Vec<f64> = chosen.maps.iter().map(|(_, m)| m.snapped).collect();
+    eprintln!(
+        "reflection first: refined {:?}, snapped {snapped:.2?}",
+        ids(&chosen)
+    );
+    assert_eq!(ids(&chosen), [1]);
+    assert_eq!(chosen.residuals.len(), 1);
+    assert!(diffsym_gmds::choice::confirmed(&chosen.maps[0].1));
+    // The identity first: its dense map is not confirmed, so the selection doubles, finds the
+    // reflection and puts it first, ahead of the identity's lower residual.
+    let chosen = choose(&[(1, identity), (2, reflection)]);
+    let snapped: Vec<f64> = chosen.maps.iter().map(|(_, m)| m.snapped).collect();
+    eprintln!(
+        "identity first: refined {:?}, snapped {snapped:.2?}",
+        ids(&chosen)
+    );
+    assert_eq!(ids(&chosen), [2, 1]);
+    assert_eq!(chosen.residuals.len(), 2);
+    assert!(!diffsym_gmds::choice::confirmed(&chosen.maps[1].1));
+    // Nothing to refine: nothing screened.
+    let none = diffsym_gmds::Selection {
+        refine: 0,
+        screen: 4,
+    };
+    let empty = diffsym_gmds::choose_dense_maps(
+        data,
+        &[(1, s.coarse_images.clone())],
+        none,
+        &GmdsParams::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    assert!(empty.maps.is_empty() && empty.residuals.is_empty());
+}
