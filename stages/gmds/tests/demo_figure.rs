@@ -79,6 +79,14 @@ fn setup() -> Setup {
     }
 }
 
+/// The samples' images under a vertex map, as surface points.
+fn sample_images(s: &Setup, image: impl Fn(u32) -> u32) -> Vec<SurfacePoint> {
+    s.sources
+        .iter()
+        .map(|&v| s.surface.vertex_point(image(v)).unwrap())
+        .collect()
+}
+
 /// Mean Euclidean distance from each sample's image to its exact mirror image, over √area.
 fn mirror_error(s: &Setup, images: &[SurfacePoint]) -> f64 {
     point_error(s, &s.sources, images)
@@ -220,11 +228,7 @@ fn geodesic_gmds_moves_the_coarse_reflection_towards_the_true_mirror() {
 #[test]
 fn an_exact_isometry_is_a_fixed_point() {
     let s = setup();
-    let identity: Vec<SurfacePoint> = s
-        .sources
-        .iter()
-        .map(|&v| s.surface.vertex_point(v).unwrap())
-        .collect();
+    let identity = sample_images(&s, |v| v);
     let refined = refine_from(&s, &identity, &GmdsParams::default()).unwrap();
     assert!(refined.stress_before < 1e-24, "{}", refined.stress_before);
     assert!(refined.stress_after <= refined.stress_before);
@@ -553,11 +557,7 @@ fn screening_scores_the_coarse_reflection_above_a_fold() {
     };
     let reflection = screen(&s.coarse_images);
     let fold_map = half_mirror(&s);
-    let fold_images: Vec<SurfacePoint> = s
-        .sources
-        .iter()
-        .map(|&v| s.surface.vertex_point(fold_map[v as usize]).unwrap())
-        .collect();
+    let fold_images = sample_images(&s, |v| fold_map[v as usize]);
     let fold = screen(&fold_images);
     eprintln!(
         "screened: reflection {:.4} ({:.2} s), fold {:.4} ({:.2} s); mirror error {:.4} sqrt(area)",
@@ -581,11 +581,7 @@ fn the_selection_doubles_only_when_no_dense_map_is_confirmed() {
     let s = setup();
     // A wrong candidate GMDS cannot repair: the identity, a fixed point of the stress whose
     // functional residual (0) is lower than the reflection's, and which the snap refuses.
-    let identity: Vec<SurfacePoint> = s
-        .sources
-        .iter()
-        .map(|&v| s.surface.vertex_point(v).unwrap())
-        .collect();
+    let identity = sample_images(&s, |v| v);
     let data = diffsym_gmds::MeshData {
         embedding: &s.embedding,
         geodesic: None,
