@@ -177,7 +177,9 @@ struct CoarseOptions {
     #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_REFINE)]
     refine: usize,
     /// How many of the best non-identity symmetries GMDS screens (its coarse level and the
-    /// functional residual) to choose the ones it refines; at least `--refine` are.
+    /// functional residual) to choose the ones it refines; at least `--refine` are. When the
+    /// triangulation confirms none of the refined maps, twice as many are screened and up to
+    /// `--refine` more refined.
     #[arg(long, default_value_t = diffsym::pipeline::DEFAULT_SCREEN)]
     screen: usize,
     /// Stress of GMDS (eq. 22): l2 (the paper's experiments) or linf (by reweighting).

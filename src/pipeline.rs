@@ -102,7 +102,8 @@ pub struct RunOptions {
     /// coarse symmetries only (no dense maps, pictures or symmetry space).
     pub refine: usize,
     /// How many of the best non-identity symmetries GMDS screens (coarse-level GMDS and the
-    /// functional residual) to choose the `refine` it refines; at least `refine` are.
+    /// functional residual) to choose the `refine` it refines; at least `refine` are, and twice
+    /// as many when none of the refined maps is confirmed ([`diffsym_gmds::choose_dense_maps`]).
     pub screen: usize,
     /// Eigenbasis cache, if any.
     pub cache: Option<EigenbasisCache>,
