@@ -12,8 +12,10 @@ use crate::{DenseMap, GeodesicSamples, GmdsError, GmdsParams, Surface, dense_map
 /// vertex lies on a path of valence-matched steps from a region whose images the map's own
 /// images agree with, so on a mesh triangulated symmetrically the true reflection snaps most
 /// of its vertices (measured: 0.65-1.0 on the 23 of the 27 shared meshes whose best map is
-/// right and whose triangulation is symmetric), while a wrong map snaps the parts it sends
-/// onto their mirror images at most.
+/// right and whose triangulation is symmetric). A partly wrong map snaps the parts it gets
+/// right (the second maps of michael1 and michael2, planes 11-12° off: 0.61 and 0.59), so
+/// confirmation only puts confirmed maps before the others and the functional residual
+/// decides within each group.
 pub const CONFIRMED_SNAP: f64 = 0.5;
 
 /// One mesh's data that the screen and the dense maps read.
