@@ -77,13 +77,16 @@ pub struct SearchParams {
     pub dense: DenseRefinement,
     /// Most assignments kept from the enumeration (lowest distortion first).
     pub max_assignments: usize,
-    /// Representatives an assignment may leave unassigned during the enumeration: such a
-    /// representative adds no term to the partial distortion (the bound stays a lower bound)
-    /// and at the leaf it takes the dense sample, among the first
+    /// Representatives an assignment may leave unassigned: the trimmed form of the
+    /// distortion. An unassigned representative adds no term to the partial distortion (the
+    /// bound stays a lower bound) nor to the assignment's cost, which is over the assigned
+    /// pairs only; at the leaf it takes the dense sample, among the first
     /// [`DenseRefinement::rank_samples`], that best repeats its distances to the others'
-    /// images. Under topological glue a representative's true partner may lie in none of
-    /// its candidate clusters (measured: kid12 recall 0.38); without this no assignment
-    /// contains the reflection.
+    /// images, and as an outlier it steers neither the refinement nor the dense extension.
+    /// Under glue the true reflection's own distortion exceeds ε on some kids (measured:
+    /// kids 04, 12, 13 at 0.12-0.18 of the diameter; kid04 0.007 with its two worst
+    /// representatives left out). Off by default: 1 ranks the reflection first on one more
+    /// of the 27 shared meshes but sends two more dense maps above 0.05 (README).
     pub max_free: usize,
     /// Most search nodes visited.
     pub node_budget: u64,
@@ -353,7 +356,7 @@ pub fn search(
         surface.triangles,
         &params.dense,
     );
-    let rank = |mut map: Vec<u32>| -> Option<Ranked> {
+    let rank = |mut map: Vec<u32>, outliers: Vec<bool>| -> Option<Ranked> {
         refine_dense(
             &coarse.distances,
             &coarse.hoods,
@@ -380,6 +383,7 @@ pub fn search(
             dense_distortion,
             dense_map: map,
             reversed_fraction,
+            outliers,
         })
     };
     let mut ranked: Vec<Ranked> = minima
@@ -387,7 +391,10 @@ pub fn search(
         .filter_map(|a| {
             // Images at the ranking scale: the nearest of its samples.
             let images: Vec<u32> = a.images.iter().map(|&i| coarse.owner[i as usize]).collect();
-            rank(extend(&coarse.distances, &images))
+            rank(
+                extend(&coarse.distances, &images, &a.outliers),
+                a.outliers.clone(),
+            )
         })
         .collect();
     // The seeds, restricted to the ranking scale, compete with the enumerated maps.
@@ -402,6 +409,7 @@ pub fn search(
                         .iter()
                         .map(|&q| coarse.owner[q as usize])
                         .collect(),
+                    vec![false; k],
                 )
             }),
     );
@@ -424,6 +432,7 @@ pub fn search(
             dense_distortion: 0.0,
             dense_map: (0..distances.len() as u32).collect(),
             reversed_fraction: 0.0,
+            outliers: vec![false; k],
         },
     );
     kept.truncate(params.max_symmetries.max(1));
@@ -455,6 +464,7 @@ pub fn search(
             let mut a = Assignment {
                 images: map[..k].to_vec(),
                 cost: 0.0,
+                outliers: r.outliers.clone(),
             };
             refine(distances, &mut a, refine_radius, params.distortion);
             map[..k].copy_from_slice(&a.images);
@@ -516,6 +526,8 @@ struct Ranked {
     dense_distortion: f64,
     dense_map: Vec<u32>,
     reversed_fraction: f64,
+    /// The assignment's outliers: their images come from the dense map.
+    outliers: Vec<bool>,
 }
 
 /// Per dense sample, the samples within the near, wide and step radii of it (itself left
@@ -764,6 +776,10 @@ fn options(
 struct Assignment {
     images: Vec<u32>,
     cost: f64,
+    /// Representatives left out of the cost (unassigned during the enumeration and filled
+    /// at its leaf): their pairs, spoilt by a glued contact, neither rank the map nor steer
+    /// its refinement and dense extension.
+    outliers: Vec<bool>,
 }
 
 /// Depth-first branch-and-bound; returns at most `max_assignments` assignments with cost ≤
@@ -850,7 +866,15 @@ impl Enumeration<'_> {
                 (self.images.clone(), cost)
             } else {
                 match self.fill(stationary) {
-                    Some(filled) => filled,
+                    Some(images) => {
+                        let kept = self.order.len() - free;
+                        let counted = (kept * kept.saturating_sub(1) / 2).max(1) as f64;
+                        let cost = match self.params.distortion {
+                            Distortion::Max => max,
+                            Distortion::Rms => (squares / counted).sqrt(),
+                        };
+                        (images, cost)
+                    }
                     None => return,
                 }
             };
@@ -858,7 +882,12 @@ impl Enumeration<'_> {
                 self.stats.nodes_pruned += 1;
                 return;
             }
-            self.found.push(Assignment { images, cost });
+            let outliers = self.images.iter().map(|&i| i == FREE).collect();
+            self.found.push(Assignment {
+                images,
+                cost,
+                outliers,
+            });
             // Keep memory bounded: drop the worst half when far over the cap.
             if self.found.len() >= 4 * self.params.max_assignments.max(1) {
                 self.found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -911,11 +940,11 @@ impl Enumeration<'_> {
         }
     }
 
-    /// The complete assignment and its cost: each unassigned representative takes the dense
-    /// sample (among the first `fill_samples`, unused) whose distances to the images so far
-    /// best repeat its own distances to their representatives. None when that keeps too many
-    /// representatives in place.
-    fn fill(&self, stationary: usize) -> Option<(Vec<u32>, f64)> {
+    /// The complete assignment: each unassigned representative takes the dense sample (among
+    /// the first `fill_samples`, unused) whose distances to the images so far best repeat its
+    /// own distances to their representatives. None when that keeps too many representatives
+    /// in place.
+    fn fill(&self, stationary: usize) -> Option<Vec<u32>> {
         let k = self.images.len();
         let mut images = self.images.clone();
         let mut still = stationary;
@@ -943,17 +972,27 @@ impl Enumeration<'_> {
             images[r] = best.1;
             still += usize::from(best.1 == r as u32);
         }
-        let cost = distortion_of(self.distances, &images, self.params.distortion);
-        (still <= self.max_stationary).then_some((images, cost))
+        (still <= self.max_stationary).then_some(images)
     }
 }
 
 /// The distortion of a complete assignment in absolute units.
 fn distortion_of(distances: &DistanceMatrix, images: &[u32], kind: Distortion) -> f64 {
+    inlier_distortion(distances, images, &vec![false; images.len()], kind)
+}
+
+/// The distortion over the pairs of representatives that are not `outliers`.
+fn inlier_distortion(
+    distances: &DistanceMatrix,
+    images: &[u32],
+    outliers: &[bool],
+    kind: Distortion,
+) -> f64 {
     let k = images.len();
+    let kept = outliers.iter().filter(|&&o| !o).count();
     let (mut squares, mut max) = (0.0, 0.0f64);
-    for i in 0..k {
-        for j in i + 1..k {
+    for i in (0..k).filter(|&i| !outliers[i]) {
+        for j in (i + 1..k).filter(|&j| !outliers[j]) {
             let e =
                 (distances.get(i, j) - distances.get(images[i] as usize, images[j] as usize)).abs();
             squares += e * e;
@@ -962,21 +1001,22 @@ fn distortion_of(distances: &DistanceMatrix, images: &[u32], kind: Distortion) -
     }
     match kind {
         Distortion::Max => max,
-        Distortion::Rms => (squares / (k * (k - 1) / 2).max(1) as f64).sqrt(),
+        Distortion::Rms => (squares / (kept * kept.saturating_sub(1) / 2).max(1) as f64).sqrt(),
     }
 }
 
 /// Coordinate descent: each representative's image moves to the dense sample within
-/// `radius` of it that lowers the distortion most; two sweeps.
+/// `radius` of it that lowers the distortion most, over the inliers' pairs (an outlier
+/// stays); two sweeps.
 fn refine(distances: &DistanceMatrix, a: &mut Assignment, radius: f64, kind: Distortion) {
     let k = a.images.len();
     let n = distances.len();
     for _ in 0..2 {
-        for r in 0..k {
+        for r in (0..k).filter(|&r| !a.outliers[r]) {
             let current = a.images[r] as usize;
             let local = |image: usize, images: &[u32]| -> f64 {
                 (0..k)
-                    .filter(|&q| q != r)
+                    .filter(|&q| q != r && !a.outliers[q])
                     .map(|q| {
                         let e = distances.get(r, q) - distances.get(image, images[q] as usize);
                         e * e
@@ -999,7 +1039,7 @@ fn refine(distances: &DistanceMatrix, a: &mut Assignment, radius: f64, kind: Dis
             a.images[r] = best.1 as u32;
         }
     }
-    a.cost = distortion_of(distances, &a.images, kind);
+    a.cost = inlier_distortion(distances, &a.images, &a.outliers, kind);
 }
 
 /// eq. 9 on the representatives: max_i d(f(x_i), g(x_i)).
@@ -1012,16 +1052,22 @@ fn map_distance(distances: &DistanceMatrix, f: &[u32], g: &[u32]) -> f64 {
 
 /// The coarse dense map: each dense sample p goes to the sample q minimising
 /// Σ_i (d(p, x_i) − d(q, f(x_i)))², its distance signature to the representatives.
-fn extend(distances: &DistanceMatrix, images: &[u32]) -> Vec<u32> {
+fn extend(distances: &DistanceMatrix, images: &[u32], outliers: &[bool]) -> Vec<u32> {
     let n = distances.len();
-    let k = images.len();
+    let anchors: Vec<(usize, u32)> = images
+        .iter()
+        .enumerate()
+        .filter(|&(r, _)| !outliers[r])
+        .map(|(r, &f)| (r, f))
+        .collect();
+    let k = anchors.len();
     // Columns of the signatures, contiguous per sample.
     let source: Vec<f64> = (0..n)
-        .flat_map(|p| (0..k).map(move |i| (p, i)))
+        .flat_map(|p| anchors.iter().map(move |&(i, _)| (p, i)))
         .map(|(p, i)| distances.get(p, i))
         .collect();
     let target: Vec<f64> = (0..n)
-        .flat_map(|q| images.iter().map(move |&f| (q, f)))
+        .flat_map(|q| anchors.iter().map(move |&(_, f)| (q, f)))
         .map(|(q, f)| distances.get(q, f as usize))
         .collect();
     (0..n)
@@ -1242,5 +1288,47 @@ mod tests {
         let rms = distortion_of(&d, &swap, Distortion::Rms);
         assert!((rms - (4.0f64 / 6.0).sqrt()).abs() < 1e-12, "{rms}");
         assert_eq!(map_distance(&d, &reversal, &[0, 1, 2, 3]), 3.0);
+    }
+
+    #[test]
+    fn an_unassigned_representatives_pairs_leave_the_cost() {
+        // Five points on a line, reversed by i -> 4 - i; a glue-like shortcut brings the
+        // middle point (its own mirror image) 0.5 from point 0 instead of 2.
+        let mut values: Vec<f64> = (0..25)
+            .map(|k| ((k / 5) as f64 - (k % 5) as f64).abs())
+            .collect();
+        values[2 * 5] = 0.5;
+        values[2] = 0.5;
+        let d = DistanceMatrix::from_values(5, values);
+        let reversal = [4, 3, 2, 1, 0];
+        assert!(distortion_of(&d, &reversal, Distortion::Rms) > 0.5);
+        let options: Vec<Vec<u32>> = (0..5).map(|_| (0..5).collect()).collect();
+        let cheapest = |max_free: usize| -> Assignment {
+            let params = SearchParams {
+                max_free,
+                ..Default::default()
+            };
+            let mut stats = SearchStats::default();
+            enumerate(&d, &options, &params, 10.0, &mut stats, Instant::now())
+                .into_iter()
+                .next()
+                .expect("an assignment within the bound")
+        };
+        // Every representative assigned: the shortcut's two pairs cost the reversal.
+        let all = cheapest(0);
+        assert!(all.cost > 0.5, "{all:?}");
+        assert!(all.outliers.iter().all(|&o| !o));
+        // One may stay unassigned: the reversal of the other four, at no cost, the middle
+        // point marked an outlier (its filled image counts for nothing).
+        let one = cheapest(1);
+        assert_eq!(one.cost, 0.0, "{one:?}");
+        assert_eq!(one.outliers, [false, false, true, false, false]);
+        for r in [0, 1, 3, 4] {
+            assert_eq!(one.images[r], reversal[r], "{one:?}");
+        }
+        assert_eq!(
+            inlier_distortion(&d, &one.images, &one.outliers, Distortion::Rms),
+            0.0
+        );
     }
 }

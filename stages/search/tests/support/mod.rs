@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use diffsym_distance::{HeatGeodesic, HeatParams, MetricKind};
+use diffsym_distance::{DistanceMatrix, HeatGeodesic, HeatParams, MetricKind};
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
 use diffsym_search::SymmetryKind;
 use diffsym_search::coarse::{CoarseParams, CoarseTimings, coarse_symmetries};
@@ -92,6 +92,54 @@ fn errors(pairs: &[(u32, u32)], partner_rows: &[Option<Vec<f64>>]) -> Vec<f64> {
         .collect()
 }
 
+/// The ground-truth map's RMS distortion over the representatives' pairs with known partners
+/// (relative to their diameter), then with 1, 2, … `most` of the representatives left out,
+/// each time the one whose removal lowers it most: how far glue moves the truth itself.
+pub fn truth_distortion(
+    distances: &DistanceMatrix,
+    partner: &[Option<u32>],
+    most: usize,
+) -> (f64, Vec<(Vec<usize>, f64)>) {
+    let k = partner.len();
+    let diameter = (0..k)
+        .flat_map(|i| (0..k).map(move |j| (i, j)))
+        .map(|(i, j)| distances.get(i, j))
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let rms_without = |out: &[usize]| -> f64 {
+        let (mut squares, mut count) = (0.0, 0usize);
+        for i in (0..k).filter(|i| !out.contains(i)) {
+            for j in (i + 1..k).filter(|j| !out.contains(j)) {
+                if let (Some(a), Some(b)) = (partner[i], partner[j]) {
+                    let e =
+                        (distances.get(i, j) - distances.get(a as usize, b as usize)) / diameter;
+                    squares += e * e;
+                    count += 1;
+                }
+            }
+        }
+        (squares / count.max(1) as f64).sqrt()
+    };
+    let mut out: Vec<usize> = Vec::new();
+    let mut trimmed = Vec::new();
+    for _ in 0..most.min(k.saturating_sub(2)) {
+        let Some((rms, r)) = (0..k)
+            .filter(|r| !out.contains(r))
+            .map(|r| {
+                let mut with = out.clone();
+                with.push(r);
+                (rms_without(&with), r)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+        else {
+            break;
+        };
+        out.push(r);
+        trimmed.push((out.clone(), rms));
+    }
+    (rms_without(&[]), trimmed)
+}
+
 /// Runs the coarse chain on a prepared mesh and scores it.
 pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
     let clock = Instant::now();
@@ -137,7 +185,7 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
             let mut e = errors(&s.pairs, &partner_rows);
             e.sort_by(f64::total_cmp);
             eprintln!(
-                "  #{} {:<10} dis {:.4} dense {:.4} max {:.4} rev {:.2} err-median {:.3} images {:?}",
+                "  #{} {:<10} dis {:.4} dense {:.4} max {:.4} rev {:.2} err-median {:.3} images {:?} errors {:.3?}",
                 s.id,
                 s.kind.as_str(),
                 s.distortion,
@@ -145,8 +193,16 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
                 s.max_distortion,
                 s.reversed_fraction,
                 e.get(e.len() / 2).copied().unwrap_or(f64::NAN),
-                s.images
+                s.images,
+                errors(&s.pairs, &partner_rows)
             );
+        }
+        let (rms, trimmed) = truth_distortion(&coarse.distances, &partner_dense, 3);
+        eprintln!(
+            "  the true reflection's distortion (RMS / diameter) {rms:.4}; without its worst"
+        );
+        for (left_out, rms) in trimmed {
+            eprintln!("    {left_out:?}: {rms:.4}");
         }
         eprintln!(
             "  partners {:?} eps {:.3} radius {:.3}",
