@@ -4,8 +4,9 @@ functional map (pyfm_symmetry.py) on the same meshes, both scored by `diffsym ev
 
 1. pyFM: pyfm_symmetry.py once per mesh (a fresh interpreter each, so a crash or a
    timeout costs one mesh) into WORK/pyfm/<mesh-id>/{summary.json,map.txt}.
-2. diffsym: one `diffsym run MESHES --out WORK/diffsym --force --no-cache` (no eigenbasis
-   cache, so nothing is reused from an earlier run), which writes WORK/diffsym/<id>/best.corr.
+2. diffsym: `diffsym run MESH --out WORK/diffsym --force --no-cache` once per mesh, like
+   the peer (no eigenbasis cache, so nothing is reused from an earlier run), which writes
+   WORK/diffsym/<id>/best.corr.
 3. `diffsym eval WORK/<side> --data DATA --json` on both (also leaves eval.csv and
    curves.csv in each folder).
 4. One table: per mesh, d_C, the fraction of vertices within 0.05·√area (Princeton curve),
@@ -16,8 +17,8 @@ functional map (pyfm_symmetry.py) on the same meshes, both scored by `diffsym ev
 
 Seconds per mesh are each tool's own accounting, imports and process start excluded: pyFM's
 is load to vertex map (summary.json `seconds`); diffsym's the sum of its per-stage times for
-that mesh (`timings`), which can overlap with other meshes in the streaming pipeline, so the
-table's footer also gives each side's wall time over all meshes.
+that mesh (`timings`), alone in its run. The table's footer also gives each side's wall time
+over all meshes, process starts included.
 
     cargo build --release
     python3 benches/reference/compare_symmetry.py --diffsym target/release/diffsym \
@@ -73,21 +74,29 @@ def run_pyfm(meshes, args, extra):
 
 
 def run_diffsym(meshes, args):
-    """One `diffsym run` over every mesh; returns (error or None, wall seconds)."""
+    """`diffsym run` once per mesh, as the peer runs, so that a mesh's seconds are its own
+    (in one streaming run the stages of different meshes share the cores and each mesh's
+    stage times count the others' work too); returns ({name: error}, wall seconds, process
+    starts included)."""
     out = os.path.join(args.work, "diffsym")
-    command = [args.diffsym]
-    if args.threads:
-        command += ["--threads", str(args.threads)]
-    command += ["run", *meshes, "--out", out, "--force", "--no-cache",
-                "--metrics", os.path.join(args.work, "diffsym-metrics.json")]
-    print("[diffsym] " + " ".join(command[:4]) + f" ... ({len(meshes)} meshes)", file=sys.stderr, flush=True)
+    metrics = os.path.join(args.work, "diffsym-metrics")
+    os.makedirs(metrics, exist_ok=True)
+    errors = {}
     start = time.perf_counter()
-    result = subprocess.run(command, capture_output=True, text=True)
-    wall = time.perf_counter() - start
     with open(os.path.join(args.work, "diffsym-run.log"), "w") as log:
-        log.write(result.stdout + result.stderr)
-    error = None if result.returncode == 0 else f"diffsym run exited {result.returncode} (see diffsym-run.log)"
-    return error, wall
+        for i, mesh in enumerate(meshes, 1):
+            name = relative_to_data(mesh, args.data) or os.path.basename(mesh)
+            command = [args.diffsym]
+            if args.threads:
+                command += ["--threads", str(args.threads)]
+            command += ["run", mesh, "--out", out, "--force", "--no-cache",
+                        "--metrics", os.path.join(metrics, mesh_id(name) + ".json")]
+            print(f"[diffsym {i}/{len(meshes)}] {name}", file=sys.stderr, flush=True)
+            result = subprocess.run(command, capture_output=True, text=True)
+            log.write(result.stdout + result.stderr)
+            if result.returncode != 0:
+                errors[name] = f"diffsym run exited {result.returncode} (see diffsym-run.log)"
+    return errors, time.perf_counter() - start
 
 
 def evaluate(side, args):
@@ -152,9 +161,7 @@ def main():
     if not args.skip_pyfm:
         run_errors["pyfm"], walls["pyfm"] = run_pyfm(meshes, args, extra)
     if not args.skip_diffsym:
-        error, walls["diffsym"] = run_diffsym(meshes, args)
-        if error:
-            run_errors["diffsym"]["run"] = error
+        run_errors["diffsym"], walls["diffsym"] = run_diffsym(meshes, args)
 
     scores, failures = {}, {}
     for side in ("diffsym", "pyfm"):
