@@ -176,8 +176,7 @@ def main():
         failures[side].update(run_errors[side])
         for name in names:
             if name not in scores[side] and name not in failures[side]:
-                failures[side][name] = "no results" + (f" ({run_errors[side]['run']})" if "run" in run_errors[side] else "")
-        failures[side].pop("run", None)
+                failures[side][name] = "no results"
 
     rows = []
     for name in names:

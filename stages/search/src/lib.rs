@@ -858,30 +858,26 @@ impl Enumeration<'_> {
             return;
         }
         if depth == self.order.len() {
-            let (images, cost) = if free == 0 {
-                let cost = match self.params.distortion {
-                    Distortion::Max => max,
-                    Distortion::Rms => (squares / self.pairs).sqrt(),
-                };
-                (self.images.clone(), cost)
-            } else {
-                match self.fill(stationary) {
-                    Some(images) => {
-                        let kept = self.order.len() - free;
-                        let counted = (kept * kept.saturating_sub(1) / 2).max(1) as f64;
-                        let cost = match self.params.distortion {
-                            Distortion::Max => max,
-                            Distortion::Rms => (squares / counted).sqrt(),
-                        };
-                        (images, cost)
-                    }
-                    None => return,
-                }
+            // The cost is over the assigned representatives' pairs only, so it is known
+            // before the unassigned ones are filled.
+            let kept = self.order.len() - free;
+            let counted = (kept * kept.saturating_sub(1) / 2).max(1) as f64;
+            let cost = match self.params.distortion {
+                Distortion::Max => max,
+                Distortion::Rms => (squares / counted).sqrt(),
             };
             if cost > self.bound {
                 self.stats.nodes_pruned += 1;
                 return;
             }
+            let images = if free == 0 {
+                self.images.clone()
+            } else {
+                match self.fill(stationary) {
+                    Some(images) => images,
+                    None => return,
+                }
+            };
             let outliers = self.images.iter().map(|&i| i == FREE).collect();
             self.found.push(Assignment {
                 images,

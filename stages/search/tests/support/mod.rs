@@ -182,7 +182,8 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
     let symmetries = &coarse.result.symmetries;
     if std::env::var_os("COARSE_DETAIL").is_some() {
         for s in symmetries {
-            let mut e = errors(&s.pairs, &partner_rows);
+            let unsorted = errors(&s.pairs, &partner_rows);
+            let mut e = unsorted.clone();
             e.sort_by(f64::total_cmp);
             eprintln!(
                 "  #{} {:<10} dis {:.4} dense {:.4} max {:.4} rev {:.2} err-median {:.3} images {:?} errors {:.3?}",
@@ -194,7 +195,7 @@ pub fn evaluate(p: &Prepared, params: &CoarseParams) -> Outcome {
                 s.reversed_fraction,
                 e.get(e.len() / 2).copied().unwrap_or(f64::NAN),
                 s.images,
-                errors(&s.pairs, &partner_rows)
+                unsorted
             );
         }
         let (rms, trimmed) = truth_distortion(&coarse.distances, &partner_dense, 3);
