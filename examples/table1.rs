@@ -535,6 +535,7 @@ impl Runner {
             &p.truth_input,
             &PredictedMap::Vertices(on_input),
             &p.scoring.source,
+            &[],
             &self.score,
             Par::Seq,
         )?;

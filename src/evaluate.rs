@@ -258,6 +258,7 @@ pub fn run_eval(args: &EvalArgs, par: Par) -> Result<EvalReport, EvalError> {
                 truth,
                 run_seconds: None,
                 expected_vertices: None,
+                points: Vec::new(),
             };
             score(request.id.clone(), Ok(request));
             args.out.clone()
@@ -305,15 +306,20 @@ pub fn run_eval(args: &EvalArgs, par: Par) -> Result<EvalReport, EvalError> {
 /// aggregate group.
 pub fn render_table(report: &EvalReport) -> String {
     let mut text = format!(
-        "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7}\n",
-        "mesh", "d_C", "@0.05", "@0.1", "Kim", "scored", "left out", "run s", "eval s"
+        "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>9}\n",
+        "mesh", "d_C", "@0.05", "@0.1", "Kim", "scored", "left out", "run s", "eval s", "reps@0.05"
     );
     for e in &report.meshes {
         let s = &e.score;
         let left = s.input_vertices - s.eligible;
         let run = e.run_seconds.map_or("-".to_string(), |t| format!("{t:.2}"));
+        let reps = s.representatives.as_ref().map_or("-".to_string(), |r| {
+            let scored = r.errors.iter().flatten().count();
+            let within = r.errors.iter().flatten().filter(|&&e| e <= 0.05).count();
+            format!("{within}/{scored}")
+        });
         text.push_str(&format!(
-            "{:<28} {:>8.4} {:>7.3} {:>7.3} {:>7.3} {:>7} {:>8} {:>8} {:>7.2}\n",
+            "{:<28} {:>8.4} {:>7.3} {:>7.3} {:>7.3} {:>7} {:>8} {:>8} {:>7.2} {:>9}\n",
             e.name,
             s.d_c,
             s.within_0_05,
@@ -322,7 +328,8 @@ pub fn render_table(report: &EvalReport) -> String {
             s.scored,
             left,
             run,
-            e.eval_seconds
+            e.eval_seconds,
+            reps
         ));
     }
     for f in &report.failures {

@@ -38,7 +38,7 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v5";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v6";
 
 /// How many of the best non-identity symmetries GMDS refines by default ("the best few").
 pub const DEFAULT_REFINE: usize = 2;
@@ -199,10 +199,13 @@ pub struct MeshSummary {
     pub eigenvalues: Vec<f64>,
     /// How the eigenbasis was obtained and how accurate it is.
     pub eigenbasis: EigenbasisSummary,
-    /// Approximate symmetries ranked by distortion, the identity first (eq. 11).
+    /// Approximate symmetries, the run's ranking: the identity, then the refined ones best
+    /// first (the first of them is `best`), then the others in the search's order (by
+    /// distortion, eq. 11).
     pub symmetries: Vec<SymmetrySummary>,
-    /// Id of the symmetry whose dense map is `best.corr` (the refined one whose dense map has
-    /// the lowest functional residual); none without dense maps.
+    /// Id of the symmetry whose dense map is `best.corr`, the first refined one: a map the
+    /// triangulation confirms before the others, each group by its dense map's functional
+    /// residual ([`diffsym_gmds::choose_dense_maps`]); none without dense maps.
     #[serde(default)]
     pub best: Option<usize>,
     /// How the search went.
@@ -225,7 +228,7 @@ pub struct MeshSummary {
 /// One symmetry in `summary.json` (DESIGN §4).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SymmetrySummary {
-    /// Rank, 0 for the identity.
+    /// The search's rank, 0 for the identity (the id in `maps.arrow`).
     pub id: usize,
     /// `identity`, `reflection` (orientation-reversing) or `other`.
     pub kind: String,
@@ -235,6 +238,10 @@ pub struct SymmetrySummary {
     pub max_distortion: f64,
     /// Coarse correspondence as input vertex indices: `[vertex, image_vertex]`.
     pub pairs: Vec<[u32; 2]>,
+    /// For a refined symmetry, the same representatives' images under its dense map (the
+    /// nearest vertex of each image), input indices: where the run finally sends them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dense_pairs: Option<Vec<[u32; 2]>>,
     /// Whether GMDS refined it into a dense map (in `maps.arrow`).
     pub refined: bool,
     /// For a symmetry GMDS screened: how far its screened map is from a functional isometry
@@ -910,11 +917,11 @@ fn report(
         }
     };
     let to_input = |v: u32| mesh.vertex_to_input.get(v as usize).copied().unwrap_or(v);
-    let symmetries = result
-        .symmetries
-        .iter()
+    let symmetries = final_order(&result.symmetries, &maps)
+        .into_iter()
         .map(|s| {
             let refined = analysis.refined.iter().find(|r| r.id == s.id);
+            let dense = maps.iter().find(|(id, _)| *id == s.id).map(|(_, map)| map);
             SymmetrySummary {
                 id: s.id,
                 kind: s.kind.as_str().to_string(),
@@ -925,6 +932,12 @@ fn report(
                     .iter()
                     .map(|&(a, b)| [to_input(a), to_input(b)])
                     .collect(),
+                dense_pairs: dense.map(|map| {
+                    s.pairs
+                        .iter()
+                        .map(|&(v, _)| [to_input(v), to_input(map.image_vertex[v as usize])])
+                        .collect()
+                }),
                 refined: refined.is_some(),
                 functional_residual: residuals
                     .iter()
@@ -998,6 +1011,31 @@ fn report(
             summary: None,
         },
     }
+}
+
+/// The symmetries in the order `summary.json` lists them, which is the run's verdict: the
+/// identity, then the refined ones in the order of their dense maps (`maps`, best first:
+/// [`diffsym_gmds::choose_dense_maps`]), then the others in the search's order. Why: the
+/// dense maps are measured on the whole surface, the search's ranking on ten
+/// representatives, and they disagree where a glued contact moves the representatives
+/// (SHREC'16 kids 01, 04, 05, 08, 09: the search ranks the reflection 2nd to 4th, the dense
+/// maps first).
+fn final_order<'a>(
+    symmetries: &'a [diffsym_search::Symmetry],
+    maps: &[(usize, DenseMap)],
+) -> Vec<&'a diffsym_search::Symmetry> {
+    let rank = |s: &diffsym_search::Symmetry| {
+        if s.kind == diffsym_search::SymmetryKind::Identity {
+            (0, 0)
+        } else if let Some(at) = maps.iter().position(|(id, _)| *id == s.id) {
+            (1, at)
+        } else {
+            (2, s.id)
+        }
+    };
+    let mut ordered: Vec<&diffsym_search::Symmetry> = symmetries.iter().collect();
+    ordered.sort_by_key(|s| rank(s));
+    ordered
 }
 
 /// What the reporter worked out for one refined symmetry.

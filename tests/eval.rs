@@ -98,10 +98,17 @@ fn eval_scores_a_results_folder_reports_a_broken_mesh_and_writes_its_tables() {
         rows[1].starts_with("a_mirror,shrec16/figure.off,0,1,1,1,"),
         "{eval_csv}"
     );
-    assert!(rows[1].ends_with(&format!(
-        ",{n},{n},{n},0,0,0,0,1.5,{}",
-        rows[1].rsplit(',').next().unwrap()
-    )));
+    // Counts, run seconds, evaluation seconds, then no representatives (the summaries here
+    // list no symmetries).
+    let fields: Vec<&str> = rows[1].split(',').collect();
+    let n_text = n.to_string();
+    assert_eq!(
+        fields[8..16],
+        [n_text.as_str(), &n_text, &n_text, "0", "0", "0", "0", "1.5"],
+        "{eval_csv}"
+    );
+    assert!(fields[16].parse::<f64>().is_ok(), "{eval_csv}");
+    assert_eq!(fields[17..], ["", "", ""], "{eval_csv}");
     assert!(
         out.path().join("curves.png").exists(),
         "the curves' picture"

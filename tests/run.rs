@@ -614,7 +614,12 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 /// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0037, largest david1 0.0214) and
 /// ≤ 0.01 over the glued kids 01-14 (measured 0.0055); of the kids, at most the one measured
 /// (kid12, where no candidate of the search is the reflection) may lie above 0.05, so a
-/// regression fails here.
+/// regression fails here. Then the run's ranking, from the same run: the symmetry that
+/// `summary.json` lists first after the identity is the best dense map, and it is the
+/// reflection (most of its representatives' images within 0.1·√area of their true
+/// partners) on every TOSCA mesh and on 14 of the 15 kids (all but kid12); with ≥ 90 % of
+/// them within 0.05·√area on 10 of the 12 TOSCA meshes (not michael1, michael2: 8 of 10)
+/// and 13 of those 14 kids (not kid04: 6 of 8).
 #[test]
 fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     let Some(data) = data() else { return };
@@ -656,4 +661,40 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     assert!(median(&kids) <= 0.01, "kids median {}", median(&kids));
     let above = kids.iter().filter(|&&d| d > 0.05).count();
     assert!(above <= 1, "{above} kids above 0.05: {kids:?}");
+
+    for dir in summaries(out.path()) {
+        let summary = read_summary(&dir);
+        let symmetries = summary["symmetries"].as_array().unwrap();
+        assert_eq!(symmetries[0]["kind"], "identity", "{}", dir.display());
+        assert_eq!(symmetries[1]["id"], summary["best"], "{}", dir.display());
+        assert!(symmetries[1]["dense_pairs"].is_array(), "{}", dir.display());
+    }
+    // (reflection first, and accurate too) over the meshes whose name starts with `set`.
+    let ranked = |set: &str| -> (usize, usize, Vec<String>) {
+        let mut counts = (0, 0, Vec::new());
+        for m in scored["meshes"].as_array().unwrap() {
+            let name = m["name"].as_str().unwrap();
+            if !name.starts_with(set) {
+                continue;
+            }
+            let reps = &m["score"]["representatives"];
+            let (near, exact) = (reps["within_0_1"].as_f64(), reps["within_0_05"].as_f64());
+            let first = near.unwrap() >= 2.0 / 3.0;
+            counts.0 += first as usize;
+            counts.1 += (first && exact.unwrap() >= 0.9) as usize;
+            counts.2.push(format!("{name} {near:?} {exact:?}"));
+        }
+        counts
+    };
+    let (tosca_first, tosca_accurate, tosca_lines) = ranked("tosca/");
+    let (kids_first, kids_accurate, kid_lines) = ranked("shrec16/");
+    eprintln!(
+        "reflection first: TOSCA {tosca_first}/12 ({tosca_accurate} accurate), kids \
+         {kids_first}/15 ({kids_accurate})\n{tosca_lines:#?}\n{kid_lines:#?}"
+    );
+    assert_eq!(tosca_first, 12, "{tosca_lines:#?}");
+    assert!(kids_first >= 14, "{kid_lines:#?}");
+    // Floors: the measured 10 and 13, less a margin of one.
+    assert!(tosca_accurate >= 9, "{tosca_lines:#?}");
+    assert!(kids_accurate >= 12, "{kid_lines:#?}");
 }

@@ -164,6 +164,9 @@ pub fn write_eval_csv(path: &Path, evaluations: &[MeshEvaluation]) -> Result<(),
             "image_off_mesh",
             "run_seconds",
             "eval_seconds",
+            "representatives_scored",
+            "representatives_within_0_05",
+            "representatives_within_0_1",
         ])
         .map_err(csv_error)?;
         for e in evaluations {
@@ -186,6 +189,13 @@ pub fn write_eval_csv(path: &Path, evaluations: &[MeshEvaluation]) -> Result<(),
                 s.left_out.image_off_mesh.to_string(),
                 optional(e.run_seconds),
                 e.eval_seconds.to_string(),
+                optional(
+                    s.representatives
+                        .as_ref()
+                        .map(|r| r.errors.iter().flatten().count() as f64),
+                ),
+                optional(s.representatives.as_ref().map(|r| r.within_0_05)),
+                optional(s.representatives.as_ref().map(|r| r.within_0_1)),
             ])
             .map_err(csv_error)?;
         }
@@ -247,6 +257,7 @@ mod tests {
                 within_0_05: crate::curve::fraction_within(errors, 0.05),
                 within_0_1: crate::curve::fraction_within(errors, 0.1),
                 correspondence_rate: crate::curve::correspondence_rate(errors),
+                representatives: None,
             },
         }
     }

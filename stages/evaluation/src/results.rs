@@ -34,6 +34,17 @@ pub struct RunSummary {
     /// Seconds per stage, as `diffsym run` writes them.
     #[serde(default)]
     pub timings: Option<BTreeMap<String, f64>>,
+    /// The run's symmetries, the identity first, as `diffsym run` writes them.
+    #[serde(default)]
+    pub symmetries: Vec<SummarySymmetry>,
+}
+
+/// The part of a summary's symmetry that scoring reads.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct SummarySymmetry {
+    /// `[vertex, image_vertex]` per representative, input indices.
+    #[serde(default)]
+    pub pairs: Vec<[u32; 2]>,
 }
 
 impl RunSummary {
@@ -47,6 +58,15 @@ impl RunSummary {
             path: path.to_owned(),
             message: e.to_string(),
         })
+    }
+
+    /// The representatives of the run's search (the first symmetry's vertices), input
+    /// indices; empty when the summary lists none.
+    pub fn representatives(&self) -> Vec<u32> {
+        self.symmetries
+            .first()
+            .map(|s| s.pairs.iter().map(|&[v, _]| v).collect())
+            .unwrap_or_default()
     }
 
     /// The run's seconds: `seconds`, else the sum of `timings`, else none.
@@ -121,6 +141,8 @@ pub struct MeshRequest {
     pub run_seconds: Option<f64>,
     /// The input vertex count a summary promises, with the summary's path.
     pub expected_vertices: Option<(PathBuf, usize)>,
+    /// Input vertices also scored one by one: the run's representatives (none: empty).
+    pub points: Vec<u32>,
 }
 
 /// The subfolders of `folder` that hold a `summary.json`, sorted by name.
@@ -202,6 +224,7 @@ pub fn request_for(dir: &Path, data: Option<&Path>) -> Result<MeshRequest, Evalu
         map,
         truth,
         run_seconds: summary.run_seconds(),
+        points: summary.representatives(),
         expected_vertices: summary.vertices.map(|v| (summary_path, v)),
     })
 }
@@ -232,7 +255,15 @@ pub fn evaluate(
         MapFile::Vertices(path) => PredictedMap::Vertices(read_vertex_map(path, bases.map, n)?),
     };
     let truth = read_truth(&request.truth, bases.truth, n, &request.mesh)?;
-    let score = score(&mesh, &truth, &map, request.map.path(), params, par)?;
+    let score = score(
+        &mesh,
+        &truth,
+        &map,
+        request.map.path(),
+        &request.points,
+        params,
+        par,
+    )?;
     let seconds = start.elapsed().as_secs_f64();
     tracing::info!(mesh = %request.name, d_c = score.d_c, scored = score.scored, seconds, "evaluated");
     Ok(MeshEvaluation {

@@ -219,39 +219,81 @@ pub struct MeshScore {
     pub within_0_1: f64,
     /// Kim et al. 2010 correspondence rate: error < √(area / (20π)).
     pub correspondence_rate: f64,
+    /// The errors at the named vertices (a run's representatives), when any were named.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub representatives: Option<PointScore>,
+}
+
+/// The errors at named vertices, beside the strided sample: a run's representatives are
+/// where its symmetry search decides, so their images say whether the map it ranked first is
+/// the reflection (most within 0.1·√area) and how exactly it places them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PointScore {
+    /// Per named input vertex, in the order named: its geodesic error over √area, `None`
+    /// where it cannot be scored (no true partner, dropped by cleaning, no image).
+    pub errors: Vec<Option<f64>>,
+    /// Fraction of the scored ones within 0.05.
+    pub within_0_05: f64,
+    /// Fraction of the scored ones within 0.1.
+    pub within_0_1: f64,
+}
+
+/// A scored vertex: its true partner on the cleaned mesh and its predicted image there (up
+/// to three cleaned vertices with weights).
+type PartnerAndImage = (u32, [(u32, f64); 3]);
+
+/// Why an input vertex is not scored.
+#[derive(Debug, Clone, Copy)]
+enum Unscored {
+    NoPartner,
+    DroppedByCleaning,
+    ImageOffMesh,
+    Unmapped,
 }
 
 /// Scores `map` against the partner map `truth` (both over input vertices; `truth` as
-/// [`crate::maps::read_truth`] returns it) on `mesh`. `map_path` names the map in errors.
+/// [`crate::maps::read_truth`] returns it) on `mesh`, and the input vertices `points` one by
+/// one ([`MeshScore::representatives`]; none when empty). `map_path` names the map in errors.
 pub fn score(
     mesh: &ScoringMesh,
     truth: &[Option<u32>],
     map: &PredictedMap,
     map_path: &Path,
+    points: &[u32],
     params: &ScoreParams,
     par: Par,
 ) -> Result<MeshScore, EvaluationError> {
     let images = mesh.images(map, map_path)?;
-    let mut left_out = LeftOut::default();
-    // (true partner on the cleaned mesh, predicted image) of every eligible vertex.
-    let mut eligible: Vec<(u32, [(u32, f64); 3])> = Vec::new();
-    for vertex in 0..mesh.input_vertices {
-        let cleaned = |v: u32| mesh.input_to_cleaned.get(v as usize).copied().flatten();
-        let Some(partner) = truth.get(vertex).copied().flatten() else {
-            left_out.no_partner += 1;
-            continue;
-        };
+    let cleaned = |v: u32| mesh.input_to_cleaned.get(v as usize).copied().flatten();
+    // The true partner on the cleaned mesh and the predicted image of an input vertex.
+    let pair = |vertex: usize| -> Result<PartnerAndImage, Unscored> {
+        let partner = truth
+            .get(vertex)
+            .copied()
+            .flatten()
+            .ok_or(Unscored::NoPartner)?;
         let (Some(_), Some(partner)) = (cleaned(vertex as u32), cleaned(partner)) else {
-            left_out.dropped_by_cleaning += 1;
-            continue;
+            return Err(Unscored::DroppedByCleaning);
         };
         match images.get(vertex) {
-            Some(Image::On(image)) => eligible.push((partner, *image)),
-            Some(Image::OffMesh) => left_out.image_off_mesh += 1,
-            Some(Image::Unmapped) | None => left_out.unmapped += 1,
+            Some(Image::On(image)) => Ok((partner, *image)),
+            Some(Image::OffMesh) => Err(Unscored::ImageOffMesh),
+            Some(Image::Unmapped) | None => Err(Unscored::Unmapped),
+        }
+    };
+    let mut left_out = LeftOut::default();
+    // (true partner on the cleaned mesh, predicted image) of every eligible vertex.
+    let mut eligible: Vec<PartnerAndImage> = Vec::new();
+    for vertex in 0..mesh.input_vertices {
+        match pair(vertex) {
+            Ok(p) => eligible.push(p),
+            Err(Unscored::NoPartner) => left_out.no_partner += 1,
+            Err(Unscored::DroppedByCleaning) => left_out.dropped_by_cleaning += 1,
+            Err(Unscored::ImageOffMesh) => left_out.image_off_mesh += 1,
+            Err(Unscored::Unmapped) => left_out.unmapped += 1,
         }
     }
-    let chosen: Vec<(u32, [(u32, f64); 3])> = match params.samples {
+    let chosen: Vec<PartnerAndImage> = match params.samples {
         Some(n) if n < eligible.len() => (0..n).map(|j| eligible[j * eligible.len() / n]).collect(),
         _ => eligible.clone(),
     };
@@ -286,6 +328,35 @@ pub fn score(
             }
         }
     }
+    let representatives = (!points.is_empty()).then(|| {
+        let pairs: Vec<Option<PartnerAndImage>> =
+            points.iter().map(|&v| pair(v as usize).ok()).collect();
+        let partners: Vec<u32> = pairs
+            .iter()
+            .flatten()
+            .map(|(partner, _)| *partner)
+            .collect();
+        let mut fields = geodesic.distances(&partners).into_iter();
+        let errors: Vec<Option<f64>> = pairs
+            .iter()
+            .map(|p| {
+                p.map(|(_, image)| {
+                    let field = fields.next().unwrap_or_default();
+                    image
+                        .iter()
+                        .filter(|&&(_, w)| w != 0.0)
+                        .map(|&(v, w)| w * field.get(v as usize).copied().unwrap_or(f64::NAN))
+                        .sum::<f64>()
+                })
+            })
+            .collect();
+        let scored: Vec<f64> = errors.iter().flatten().copied().collect();
+        PointScore {
+            within_0_05: fraction_within(&scored, 0.05),
+            within_0_1: fraction_within(&scored, 0.1),
+            errors,
+        }
+    });
     let mean_error = if errors.is_empty() {
         0.0
     } else {
@@ -314,5 +385,6 @@ pub fn score(
         within_0_05: fraction_within(&errors, 0.05),
         within_0_1: fraction_within(&errors, 0.1),
         correspondence_rate: correspondence_rate(&errors),
+        representatives,
     })
 }

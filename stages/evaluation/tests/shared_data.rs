@@ -55,6 +55,7 @@ fn score_vertices(setup: &Setup, images: Vec<Option<u32>>) -> MeshScore {
         &setup.truth,
         &map,
         Path::new("map.txt"),
+        &[],
         &params(),
         Par::Seq,
     )
@@ -180,7 +181,16 @@ fn a_corr_file_is_scored_like_the_vertex_map_and_a_bad_line_is_named() {
     std::fs::write(&corr, &text).unwrap();
     let points = read_corr(&corr, setup.mesh.input_vertices, setup.mesh.input_faces()).unwrap();
     let map = PredictedMap::SurfacePoints(points);
-    let s = score(&setup.mesh, &setup.truth, &map, &corr, &params(), Par::Seq).unwrap();
+    let s = score(
+        &setup.mesh,
+        &setup.truth,
+        &map,
+        &corr,
+        &[],
+        &params(),
+        Par::Seq,
+    )
+    .unwrap();
     assert!(s.d_c.abs() < 1e-12, "d_C {}", s.d_c);
     assert!(s.curve.fractions.iter().all(|&f| f == 1.0), "{:?}", s.curve);
 
@@ -203,4 +213,74 @@ fn a_corr_file_is_scored_like_the_vertex_map_and_a_bad_line_is_named() {
             .contains("best.corr:100: weight \"zero\" is not a number"),
         "{e}"
     );
+}
+
+/// Named vertices are scored one by one: under the identity each one's error is the geodesic
+/// from it to its true partner, the same (up to the heat method's accuracy) as its partner's
+/// error back to it; one without a partner is left unscored; under the truth all are exact.
+#[test]
+fn named_points_are_scored_one_by_one() {
+    let Some(setup) = setup() else { return };
+    let n = setup.mesh.input_vertices as u32;
+    // Vertices whose partner's partner is themselves, other than themselves (so the error
+    // is large), and one without a partner.
+    let far: Vec<u32> = (0..n)
+        .filter(|&v| {
+            setup.truth[v as usize].is_some_and(|p| p != v && setup.truth[p as usize] == Some(v))
+        })
+        .step_by(499)
+        .take(12)
+        .collect();
+    let without = (0..n).find(|&v| setup.truth[v as usize].is_none()).unwrap();
+    let mut points = far.clone();
+    points.extend(far.iter().map(|&v| setup.truth[v as usize].unwrap()));
+    points.push(without);
+    let identity = PredictedMap::Vertices((0..n).map(Some).collect());
+    let s = score(
+        &setup.mesh,
+        &setup.truth,
+        &identity,
+        Path::new("map.txt"),
+        &points,
+        &params(),
+        Par::Seq,
+    )
+    .unwrap();
+    let named = s.representatives.unwrap();
+    assert_eq!(named.errors.len(), points.len());
+    assert_eq!(named.errors[points.len() - 1], None, "no partner, no score");
+    let mut apart: Vec<f64> = (0..far.len())
+        .map(|i| {
+            let (there, back) = (
+                named.errors[i].unwrap(),
+                named.errors[far.len() + i].unwrap(),
+            );
+            assert!(there > 0.02, "vertex {} error {there}", far[i]);
+            (there - back).abs() / there
+        })
+        .collect();
+    apart.sort_by(f64::total_cmp);
+    // Measured on the 12 pairs: median 0.8 %, all but two within 6 %. Those two (30 % and
+    // 49 %) are the heat method's error, not the scoring's: for vertices 2100 and 2417 the
+    // fields read 0.41 and 0.61, the shortest edge path 0.63.
+    assert!(apart[apart.len() / 2] <= 0.02, "{apart:?}");
+    assert!(
+        apart.iter().filter(|&&a| a > 0.06).count() <= 2,
+        "{apart:?}"
+    );
+    let truth = PredictedMap::Vertices(setup.truth.clone());
+    let exact = score(
+        &setup.mesh,
+        &setup.truth,
+        &truth,
+        Path::new("map.txt"),
+        &points,
+        &params(),
+        Par::Seq,
+    )
+    .unwrap()
+    .representatives
+    .unwrap();
+    assert!(exact.errors.iter().flatten().all(|&e| e.abs() < 1e-12));
+    assert_eq!((exact.within_0_05, exact.within_0_1), (1.0, 1.0));
 }
