@@ -610,7 +610,7 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 }
 
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
-/// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
+/// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
 /// ≤ 0.005 over TOSCA with no mesh above 0.05 (measured 0.0037, largest david1 0.0214) and
 /// ≤ 0.01 over the glued kids 01-14 (measured 0.0055); of the kids, at most the one measured
 /// (kid12, where no candidate of the search is the reflection) may lie above 0.05, so a

@@ -362,7 +362,7 @@ mod tests {
             }
         }
         let mean_relative = relative_sum / count as f64;
-        // Measured: 0.11 %; the bound is 2 %.
+        // Measured: 0.11 %; the target bound is 2 %.
         assert!(mean_relative <= 0.02, "mean relative error {mean_relative}");
         // Only rounding: the one-ring is set to its edge lengths, which equal the chords.
         assert!(

@@ -1,6 +1,6 @@
 //! GMDS on `tosca/david1.off` (52,565 vertices) at N = 500, 1,000 and 2,000 samples, from the
 //! coarse reflection the search finds, and the extension of the refined map to every vertex.
-//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices. N = 2,000
+//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices. N = 2,000
 //! is also timed with the matrix products on two threads.
 //! `cargo bench -p diffsym-gmds --bench gmds`.
 

@@ -1,5 +1,5 @@
 //! GMDS against the shared ground truth, held so that a regression fails CI: on the null
-//! poses (tosca/cat0, shrec16/kid00) the refined reflection is within the d_C target
+//! poses (tosca/cat0, shrec16/kid00) the refined reflection is within the d_C target
 //! on the samples and on every vertex, and better than the coarse map it starts from. Skips,
 //! saying why, without `$DIFFSYM_DATA`.
 

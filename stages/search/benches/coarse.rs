@@ -1,5 +1,5 @@
 //! Distance cache + sampler + matcher + search on `tosca/cat0.off` and `tosca/david1.off`
-//! with the eigenbasis computed beforehand (as the cache serves it): the target is
+//! with the eigenbasis computed beforehand (as the cache serves it): the target is
 //! ≤ 1 s per mesh. `cargo bench -p diffsym-search --bench coarse`.
 
 use criterion::{Criterion, criterion_group, criterion_main};

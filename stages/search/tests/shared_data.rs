@@ -2,8 +2,10 @@
 //! 00-14), held so that a regression fails CI. Skips, saying why, without `$DIFFSYM_DATA`.
 //!
 //! The floors are the figures last measured (README, "Coarse symmetries"), less a small
-//! margin; the targets (the reflection first on every TOSCA mesh and ≥ 90 % of the
-//! kids) are not reached yet, and this test says by how much.
+//! margin. The targets (the reflection first on every TOSCA mesh and ≥ 90 % of the kids)
+//! are not reached by the search's own order, and this test says by how much; the run's
+//! order after the dense maps reaches them (`tests/run.rs`,
+//! `tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy`).
 
 mod support;
 
