@@ -322,8 +322,18 @@ fn a_full_run_writes_dense_maps_pictures_and_a_report_that_eval_scores() {
         .iter()
         .filter(|s| residual(s).is_some())
         .collect();
-    let ids: Vec<u64> = screened.iter().map(|s| s["id"].as_u64().unwrap()).collect();
+    let mut ids: Vec<u64> = screened.iter().map(|s| s["id"].as_u64().unwrap()).collect();
+    ids.sort_unstable();
     assert_eq!(ids, (1..=ids.len() as u64).collect::<Vec<_>>());
+    // The list is the run's order: the identity, the refined ones (the best first), the rest.
+    let listed = summary["symmetries"].as_array().unwrap();
+    assert_eq!(listed[0]["kind"], "identity");
+    assert_eq!(listed[1]["id"], summary["best"]);
+    assert!(
+        listed[1..=refined.len()]
+            .iter()
+            .all(|s| s["refined"] == true)
+    );
     assert!(ids.len() >= 2 && ids.len() <= diffsym::pipeline::DEFAULT_SCREEN);
     let worst_refined = refined
         .iter()
@@ -617,9 +627,10 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 /// regression fails here. Then the run's ranking, from the same run: the symmetry that
 /// `summary.json` lists first after the identity is the best dense map, and it is the
 /// reflection (most of its representatives' images within 0.1·√area of their true
-/// partners) on every TOSCA mesh and on 14 of the 15 kids (all but kid12); with ≥ 90 % of
-/// them within 0.05·√area on 10 of the 12 TOSCA meshes (not michael1, michael2: 8 of 10)
-/// and 13 of those 14 kids (not kid04: 6 of 8).
+/// partners) on every TOSCA mesh and on 14 of the 15 kids (all but kid12); of those meshes'
+/// representatives 97 % (TOSCA) and 95 % (kids) lie within 0.05·√area, and ≥ 90 % of a
+/// mesh's own on 10 of the 12 TOSCA meshes (not michael1, michael2: 8 of 10) and 13 of
+/// those 14 kids (not kid04: 6 of 8).
 #[test]
 fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     let Some(data) = data() else { return };
@@ -669,9 +680,18 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
         assert_eq!(symmetries[1]["id"], summary["best"], "{}", dir.display());
         assert!(symmetries[1]["dense_pairs"].is_array(), "{}", dir.display());
     }
-    // (reflection first, and accurate too) over the meshes whose name starts with `set`.
-    let ranked = |set: &str| -> (usize, usize, Vec<String>) {
-        let mut counts = (0, 0, Vec::new());
+    /// Over the meshes of one set: how many rank the reflection first, how many of those
+    /// have ≥ 90 % of their representatives within 0.05·√area, the fraction within 0.05
+    /// of all those meshes' representatives together, and a line per mesh.
+    struct Ranked {
+        first: usize,
+        accurate: usize,
+        pooled: f64,
+        lines: Vec<String>,
+    }
+    let ranked = |set: &str| -> Ranked {
+        let (mut first, mut accurate, mut within, mut count) = (0, 0, 0, 0);
+        let mut lines = Vec::new();
         for m in scored["meshes"].as_array().unwrap() {
             let name = m["name"].as_str().unwrap();
             if !name.starts_with(set) {
@@ -679,22 +699,51 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
             }
             let reps = &m["score"]["representatives"];
             let (near, exact) = (reps["within_0_1"].as_f64(), reps["within_0_05"].as_f64());
-            let first = near.unwrap() >= 2.0 / 3.0;
-            counts.0 += first as usize;
-            counts.1 += (first && exact.unwrap() >= 0.9) as usize;
-            counts.2.push(format!("{name} {near:?} {exact:?}"));
+            lines.push(format!("{name} {near:?} {exact:?}"));
+            if near.unwrap() < 2.0 / 3.0 {
+                continue;
+            }
+            first += 1;
+            accurate += (exact.unwrap() >= 0.9) as usize;
+            let errors: Vec<f64> = reps["errors"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|e| e.as_f64())
+                .collect();
+            within += errors.iter().filter(|&&e| e <= 0.05).count();
+            count += errors.len();
         }
-        counts
+        Ranked {
+            first,
+            accurate,
+            pooled: within as f64 / count.max(1) as f64,
+            lines,
+        }
     };
-    let (tosca_first, tosca_accurate, tosca_lines) = ranked("tosca/");
-    let (kids_first, kids_accurate, kid_lines) = ranked("shrec16/");
+    let (tosca, kids) = (ranked("tosca/"), ranked("shrec16/"));
     eprintln!(
-        "reflection first: TOSCA {tosca_first}/12 ({tosca_accurate} accurate), kids \
-         {kids_first}/15 ({kids_accurate})\n{tosca_lines:#?}\n{kid_lines:#?}"
+        "reflection first: TOSCA {}/12 ({} accurate, {:.3} of their representatives), kids \
+         {}/15 ({}, {:.3})\n{:#?}\n{:#?}",
+        tosca.first,
+        tosca.accurate,
+        tosca.pooled,
+        kids.first,
+        kids.accurate,
+        kids.pooled,
+        tosca.lines,
+        kids.lines
     );
-    assert_eq!(tosca_first, 12, "{tosca_lines:#?}");
-    assert!(kids_first >= 14, "{kid_lines:#?}");
-    // Floors: the measured 10 and 13, less a margin of one.
-    assert!(tosca_accurate >= 9, "{tosca_lines:#?}");
-    assert!(kids_accurate >= 12, "{kid_lines:#?}");
+    assert_eq!(tosca.first, 12, "{:#?}", tosca.lines);
+    assert!(kids.first >= 14, "{:#?}", kids.lines);
+    // The target: ≥ 90 % of those meshes' representatives (measured 0.967 and 0.954).
+    assert!(
+        tosca.pooled >= 0.9 && kids.pooled >= 0.9,
+        "{} {}",
+        tosca.pooled,
+        kids.pooled
+    );
+    // Floors: the measured 10 and 13 meshes, less a margin of one.
+    assert!(tosca.accurate >= 9, "{:#?}", tosca.lines);
+    assert!(kids.accurate >= 12, "{:#?}", kids.lines);
 }
