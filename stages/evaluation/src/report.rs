@@ -294,10 +294,15 @@ mod tests {
     #[test]
     fn csv_files_hold_a_row_per_mesh_and_per_threshold() {
         let dir = tempfile::tempdir().unwrap();
-        let evaluations = [
+        let mut evaluations = [
             evaluation("tosca/cat0.off", &[0.0, 0.2], 0.1),
             evaluation("shrec16/kid01.off", &[0.3, 0.3], 0.4),
         ];
+        evaluations[1].score.representatives = Some(crate::score::PointScore {
+            errors: vec![Some(0.01), None, Some(0.2)],
+            within_0_05: 0.5,
+            within_0_1: 0.5,
+        });
         let eval = dir.path().join("eval.csv");
         write_eval_csv(&eval, &evaluations).unwrap();
         let text = std::fs::read_to_string(&eval).unwrap();
@@ -313,7 +318,9 @@ mod tests {
             "{}",
             lines[1]
         );
-        assert!(lines[1].ends_with(",8,0,0,0,1.5,0.25"), "{}", lines[1]);
+        // No representatives: empty cells; two of three scored, one of them within 0.05.
+        assert!(lines[1].ends_with(",8,0,0,0,1.5,0.25,,,"), "{}", lines[1]);
+        assert!(lines[2].ends_with(",1.5,0.25,2,0.5,0.5"), "{}", lines[2]);
         let curves = dir.path().join("curves.csv");
         write_curves_csv(&curves, &evaluations).unwrap();
         let text = std::fs::read_to_string(&curves).unwrap();

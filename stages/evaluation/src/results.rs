@@ -292,6 +292,22 @@ mod tests {
         assert_eq!(summary.mesh, Path::new("tosca/cat0.off"));
         assert_eq!(summary.vertices, None);
         assert_eq!(summary.run_seconds(), Some(2.5));
+        assert!(
+            summary.representatives().is_empty(),
+            "no symmetries, none named"
+        );
+        std::fs::write(
+            &path,
+            r#"{"mesh": "m.off", "symmetries": [{"id": 0, "pairs": [[4, 4], [9, 9]]},
+                {"id": 1, "pairs": [[4, 9], [9, 4]]}]}"#,
+        )
+        .unwrap();
+        let summary = RunSummary::read(&path).unwrap();
+        assert_eq!(
+            summary.representatives(),
+            [4, 9],
+            "the first symmetry's vertices"
+        );
         std::fs::write(
             &path,
             r#"{"mesh": "m.off", "vertices": 3, "timings": {"load": 0.25, "eigen": 1.5}}"#,
