@@ -354,6 +354,13 @@ pub fn render_table(report: &EvalReport) -> String {
                 pick(&a.correspondence_rate)
             ));
         }
+        if let Some(r) = &a.representatives {
+            text.push_str(&format!(
+                "{label:<21} reflection first (>= 2/3 of the representatives within 0.1) on {} of {}; \
+                 their representatives within 0.05: {:.3}\n",
+                r.reflection_first, r.meshes, r.within_0_05
+            ));
+        }
     }
     text
 }

@@ -81,6 +81,45 @@ pub struct Aggregate {
     pub within_0_1: Spread,
     /// Kim et al. correspondence rate.
     pub correspondence_rate: Spread,
+    /// The representatives' figures, when any mesh of the group had them scored.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub representatives: Option<RepresentativesAggregate>,
+}
+
+/// The representatives of a group's meshes, taken together: on how many meshes the map the
+/// run ranked first is the reflection where its search decided (most, ≥ 2/3, of the
+/// representatives within 0.1·√area of their true partners), and how exactly it places the
+/// representatives of those meshes.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RepresentativesAggregate {
+    /// Meshes whose representatives were scored.
+    pub meshes: usize,
+    /// Of those, the meshes with ≥ 2/3 of them within 0.1.
+    pub reflection_first: usize,
+    /// Over the representatives of those meshes together, the fraction within 0.05.
+    pub within_0_05: f64,
+}
+
+impl RepresentativesAggregate {
+    /// Over the scored representatives of `scores`; none when no score has them.
+    pub fn of<'a>(scores: impl Iterator<Item = &'a MeshScore>) -> Option<Self> {
+        let (mut meshes, mut first, mut within, mut count) = (0, 0, 0, 0);
+        for points in scores.filter_map(|s| s.representatives.as_ref()) {
+            meshes += 1;
+            if points.within_0_1 * 3.0 < 2.0 {
+                continue;
+            }
+            first += 1;
+            let errors = points.errors.iter().flatten();
+            within += errors.clone().filter(|&&e| e <= 0.05).count();
+            count += errors.count();
+        }
+        (meshes > 0).then(|| Self {
+            meshes,
+            reflection_first: first,
+            within_0_05: within as f64 / count.max(1) as f64,
+        })
+    }
 }
 
 /// Aggregates over all meshes, then over each folder prefix (when there is more than one
@@ -95,6 +134,7 @@ pub fn aggregate(evaluations: &[MeshEvaluation]) -> Vec<Aggregate> {
             within_0_05: spread(|s| s.within_0_05)?,
             within_0_1: spread(|s| s.within_0_1)?,
             correspondence_rate: spread(|s| s.correspondence_rate)?,
+            representatives: RepresentativesAggregate::of(members.iter().map(|e| &e.score)),
         })
     };
     let all: Vec<&MeshEvaluation> = evaluations.iter().collect();
@@ -289,6 +329,34 @@ mod tests {
         assert_eq!(aggregates[1].correspondence_rate.mean, 0.0);
         assert_eq!(aggregate(&evaluations[..1]).len(), 1);
         assert!(aggregate(&[]).is_empty());
+    }
+
+    #[test]
+    fn representatives_count_the_meshes_mostly_near_and_pool_those_meshes_points() {
+        let points = |errors: &[Option<f64>]| {
+            let scored: Vec<f64> = errors.iter().flatten().copied().collect();
+            Some(crate::score::PointScore {
+                errors: errors.to_vec(),
+                within_0_05: crate::curve::fraction_within(&scored, 0.05),
+                within_0_1: crate::curve::fraction_within(&scored, 0.1),
+            })
+        };
+        let mut meshes = [
+            evaluation("a/first.off", &[0.0], 0.0),
+            evaluation("a/second.off", &[0.0], 0.0),
+            evaluation("a/wrong.off", &[0.0], 0.0),
+            evaluation("a/none.off", &[0.0], 0.0),
+        ];
+        // 3 of 3 within 0.1, 2 within 0.05; 2 of 3 within 0.1 (just most), 1 within 0.05;
+        // 1 of 3: not the reflection, left out of the pooled fraction.
+        meshes[0].score.representatives = points(&[Some(0.01), Some(0.02), Some(0.08), None]);
+        meshes[1].score.representatives = points(&[Some(0.0), Some(0.09), Some(0.5)]);
+        meshes[2].score.representatives = points(&[Some(0.0), Some(0.3), Some(0.5)]);
+        let all = RepresentativesAggregate::of(meshes.iter().map(|e| &e.score)).unwrap();
+        assert_eq!((all.meshes, all.reflection_first), (3, 2));
+        assert_eq!(all.within_0_05, 3.0 / 6.0);
+        assert_eq!(aggregate(&meshes)[0].representatives, Some(all));
+        assert!(RepresentativesAggregate::of(meshes[3..].iter().map(|e| &e.score)).is_none());
     }
 
     #[test]
