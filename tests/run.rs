@@ -680,70 +680,56 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
         assert_eq!(symmetries[1]["id"], summary["best"], "{}", dir.display());
         assert!(symmetries[1]["dense_pairs"].is_array(), "{}", dir.display());
     }
-    /// Over the meshes of one set: how many rank the reflection first, how many of those
-    /// have ≥ 90 % of their representatives within 0.05·√area, the fraction within 0.05
-    /// of all those meshes' representatives together, and a line per mesh.
-    struct Ranked {
-        first: usize,
-        accurate: usize,
-        pooled: f64,
-        lines: Vec<String>,
-    }
-    let ranked = |set: &str| -> Ranked {
-        let (mut first, mut accurate, mut within, mut count) = (0, 0, 0, 0);
+    // Per group, eval's aggregate: on how many meshes most representatives lie within 0.1
+    // (the reflection first) and the pooled fraction of those meshes' within 0.05.
+    let group = |name: &str| -> (u64, u64, f64) {
+        let aggregate = scored["aggregates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|a| a["group"] == name)
+            .unwrap();
+        let r = &aggregate["representatives"];
+        let count = |key: &str| r[key].as_u64().unwrap();
+        (
+            count("meshes"),
+            count("reflection_first"),
+            r["within_0_05"].as_f64().unwrap(),
+        )
+    };
+    // Per mesh: a line, and whether ≥ 90 % of its own lie within 0.05 where it is first.
+    let accurate = |set: &str| -> (usize, Vec<String>) {
         let mut lines = Vec::new();
+        let mut accurate = 0;
         for m in scored["meshes"].as_array().unwrap() {
             let name = m["name"].as_str().unwrap();
-            if !name.starts_with(set) {
-                continue;
+            if name.starts_with(set) {
+                let reps = &m["score"]["representatives"];
+                let (near, exact) = (reps["within_0_1"].as_f64(), reps["within_0_05"].as_f64());
+                lines.push(format!("{name} {near:?} {exact:?}"));
+                accurate += (near.unwrap() * 3.0 >= 2.0 && exact.unwrap() >= 0.9) as usize;
             }
-            let reps = &m["score"]["representatives"];
-            let (near, exact) = (reps["within_0_1"].as_f64(), reps["within_0_05"].as_f64());
-            lines.push(format!("{name} {near:?} {exact:?}"));
-            if near.unwrap() < 2.0 / 3.0 {
-                continue;
-            }
-            first += 1;
-            accurate += (exact.unwrap() >= 0.9) as usize;
-            let errors: Vec<f64> = reps["errors"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .filter_map(|e| e.as_f64())
-                .collect();
-            within += errors.iter().filter(|&&e| e <= 0.05).count();
-            count += errors.len();
         }
-        Ranked {
-            first,
-            accurate,
-            pooled: within as f64 / count.max(1) as f64,
-            lines,
-        }
+        (accurate, lines)
     };
-    let (tosca, kids) = (ranked("tosca/"), ranked("shrec16/"));
+    let ((tosca_meshes, tosca_first, tosca_pooled), (tosca_accurate, tosca_lines)) =
+        (group("tosca"), accurate("tosca/"));
+    let ((kid_meshes, kids_first, kids_pooled), (kids_accurate, kid_lines)) =
+        (group("shrec16"), accurate("shrec16/"));
     eprintln!(
-        "reflection first: TOSCA {}/12 ({} accurate, {:.3} of their representatives), kids \
-         {}/15 ({}, {:.3})\n{:#?}\n{:#?}",
-        tosca.first,
-        tosca.accurate,
-        tosca.pooled,
-        kids.first,
-        kids.accurate,
-        kids.pooled,
-        tosca.lines,
-        kids.lines
+        "reflection first: TOSCA {tosca_first}/{tosca_meshes} ({tosca_accurate} accurate, \
+         {tosca_pooled:.3} of their representatives), kids {kids_first}/{kid_meshes} \
+         ({kids_accurate}, {kids_pooled:.3})\n{tosca_lines:#?}\n{kid_lines:#?}"
     );
-    assert_eq!(tosca.first, 12, "{:#?}", tosca.lines);
-    assert!(kids.first >= 14, "{:#?}", kids.lines);
+    assert_eq!((tosca_meshes, kid_meshes), (12, 15));
+    assert_eq!(tosca_first, 12, "{tosca_lines:#?}");
+    assert!(kids_first >= 14, "{kid_lines:#?}");
     // The target: ≥ 90 % of those meshes' representatives (measured 0.967 and 0.954).
     assert!(
-        tosca.pooled >= 0.9 && kids.pooled >= 0.9,
-        "{} {}",
-        tosca.pooled,
-        kids.pooled
+        tosca_pooled >= 0.9 && kids_pooled >= 0.9,
+        "{tosca_pooled} {kids_pooled}"
     );
     // Floors: the measured 10 and 13 meshes, less a margin of one.
-    assert!(tosca.accurate >= 9, "{:#?}", tosca.lines);
-    assert!(kids.accurate >= 12, "{:#?}", kids.lines);
+    assert!(tosca_accurate >= 9, "{tosca_lines:#?}");
+    assert!(kids_accurate >= 12, "{kid_lines:#?}");
 }

@@ -94,7 +94,7 @@ pub struct Aggregate {
 pub struct RepresentativesAggregate {
     /// Meshes whose representatives were scored.
     pub meshes: usize,
-    /// Of those, the meshes with ≥ 2/3 of them within 0.1.
+    /// Of those, the meshes with ≥ 2/3 of them within 0.1 ([`crate::score::PointScore::mostly_within_0_1`]).
     pub reflection_first: usize,
     /// Over the representatives of those meshes together, the fraction within 0.05.
     pub within_0_05: f64,
@@ -106,7 +106,7 @@ impl RepresentativesAggregate {
         let (mut meshes, mut first, mut within, mut count) = (0, 0, 0, 0);
         for points in scores.filter_map(|s| s.representatives.as_ref()) {
             meshes += 1;
-            if points.within_0_1 * 3.0 < 2.0 {
+            if !points.mostly_within_0_1() {
                 continue;
             }
             first += 1;
@@ -274,7 +274,7 @@ pub fn write_curves_csv(
 mod tests {
     use super::*;
     use crate::curve::princeton_curve;
-    use crate::score::LeftOut;
+    use crate::score::{LeftOut, PointScore};
 
     fn evaluation(name: &str, errors: &[f64], d_c: f64) -> MeshEvaluation {
         MeshEvaluation {
@@ -335,7 +335,7 @@ mod tests {
     fn representatives_count_the_meshes_mostly_near_and_pool_those_meshes_points() {
         let points = |errors: &[Option<f64>]| {
             let scored: Vec<f64> = errors.iter().flatten().copied().collect();
-            Some(crate::score::PointScore {
+            Some(PointScore {
                 errors: errors.to_vec(),
                 within_0_05: crate::curve::fraction_within(&scored, 0.05),
                 within_0_1: crate::curve::fraction_within(&scored, 0.1),
@@ -366,7 +366,7 @@ mod tests {
             evaluation("tosca/cat0.off", &[0.0, 0.2], 0.1),
             evaluation("shrec16/kid01.off", &[0.3, 0.3], 0.4),
         ];
-        evaluations[1].score.representatives = Some(crate::score::PointScore {
+        evaluations[1].score.representatives = Some(PointScore {
             errors: vec![Some(0.01), None, Some(0.2)],
             within_0_05: 0.5,
             within_0_1: 0.5,

@@ -238,9 +238,23 @@ pub struct PointScore {
     pub within_0_1: f64,
 }
 
+impl PointScore {
+    /// Whether most (≥ 2/3) of the scored points lie within 0.1·√area of their true
+    /// partners: for a run's representatives, the map it ranked first is the reflection
+    /// where its search decided.
+    pub fn mostly_within_0_1(&self) -> bool {
+        self.within_0_1 * 3.0 >= 2.0
+    }
+}
+
 /// A scored vertex: its true partner on the cleaned mesh and its predicted image there (up
 /// to three cleaned vertices with weights).
 type PartnerAndImage = (u32, [(u32, f64); 3]);
+
+/// A field's value at a predicted image: linear over its face, by the barycentric weights.
+fn read_at(field: &[f64], image: &[(u32, f64); 3]) -> f64 {
+    image.iter().map(|&(v, w)| w * field[v as usize]).sum()
+}
 
 /// Why an input vertex is not scored.
 #[derive(Debug, Clone, Copy)]
@@ -319,12 +333,7 @@ pub fn score(
         for (source, field) in batch.iter().zip(geodesic.distances(batch)) {
             diameter = field.iter().copied().fold(diameter, f64::max);
             for image in &by_source[source] {
-                errors.push(
-                    image
-                        .iter()
-                        .map(|&(v, w)| w * field[v as usize])
-                        .sum::<f64>(),
-                );
+                errors.push(read_at(&field, image));
             }
         }
     }
@@ -336,19 +345,11 @@ pub fn score(
             .flatten()
             .map(|(partner, _)| *partner)
             .collect();
+        // One field per scored point, in order.
         let mut fields = geodesic.distances(&partners).into_iter();
         let errors: Vec<Option<f64>> = pairs
             .iter()
-            .map(|p| {
-                p.map(|(_, image)| {
-                    let field = fields.next().unwrap_or_default();
-                    image
-                        .iter()
-                        .filter(|&&(_, w)| w != 0.0)
-                        .map(|&(v, w)| w * field.get(v as usize).copied().unwrap_or(f64::NAN))
-                        .sum::<f64>()
-                })
-            })
+            .map(|p| p.and_then(|(_, image)| Some(read_at(&fields.next()?, &image))))
             .collect();
         let scored: Vec<f64> = errors.iter().flatten().copied().collect();
         PointScore {
