@@ -12,13 +12,22 @@
 //! a source costs four triangular solves and two passes over the triangles, and sources are
 //! solved in blocks.
 //!
-//! t = 10 h² (h the mean edge length), not the paper's h²: DESIGN.md §3 measured the plain
-//! t = h² 23 % off on TOSCA cat0 and 78 % on michael1, where ~8 % of the edges are not
-//! Delaunay; 10 h² brings both to ~1.5 %.
+//! L, A and the triangles of steps 2-3 are those of the mesh's intrinsic Delaunay
+//! triangulation ([`diffsym_laplacian::intrinsic_delaunay`]), as Crane et al. recommend for
+//! poor meshes: its weights are non-negative, so the heat of step 1 stays positive. On the
+//! mesh's own operators it does not where many edges are not Delaunay (SHREC'16 kid01: 18 %
+//! of its edges; from one source 1,142 vertices got u < 0, the gradient pointed the wrong way
+//! and the field under-read by 21 % in the median).
+//!
+//! t = h² (h the mean edge length of the mesh), Crane et al.'s choice. Against exact polyhedral
+//! geodesics (`benches/reference/heat_vs_exact.py`, 12 strided sources a mesh, vertices
+//! farther than 0.05) the median relative error is 0.9 % on TOSCA cat0, 2.3 % on michael1,
+//! 1.7 %, 1.5 % and 3.3 % on SHREC'16 kids 01, 02 and 14. At 2 h² it is 1.1-4.5 %, and the
+//! 10 h² that the mesh's own operators needed over-reads by 2-8 % (1.7-7 % on those operators).
 
 use diffsym_eigensolver::CholeskyFactor;
 use diffsym_laplacian::vec3::{cross, dot, norm, sub};
-use diffsym_laplacian::{Operators, SparseMatrix};
+use diffsym_laplacian::{Operators, SparseMatrix, intrinsic_delaunay};
 use faer::sparse::Triplet;
 use faer::{Mat, Par};
 
@@ -40,7 +49,7 @@ pub struct HeatParams {
 impl Default for HeatParams {
     fn default() -> Self {
         Self {
-            time_factor: 10.0,
+            time_factor: 1.0,
             block_size: 32,
             clamp_to_chord: true,
         }
@@ -107,11 +116,20 @@ impl HeatGeodesic {
         }
         let scale = 1.0 / operators.input_area.sqrt();
         let p = |v: u32| positions[v as usize].map(|x| x * scale);
+        let unit_positions: Vec<[f64; 3]> =
+            positions.iter().map(|q| q.map(|x| x * scale)).collect();
+        let intrinsic = intrinsic_delaunay(&unit_positions, triangles)
+            .map_err(|e| DistanceError::Factorization(e.to_string()))?;
+        let delaunay = intrinsic
+            .operators(n)
+            .map_err(|e| DistanceError::Factorization(e.to_string()))?;
         let mut edge_sum = 0.0;
-        let frames: Vec<TriangleFrame> = triangles
+        let frames: Vec<TriangleFrame> = intrinsic
+            .triangles
             .iter()
-            .map(|tri| {
-                let q = tri.map(p);
+            .enumerate()
+            .map(|(t, tri)| {
+                let q = intrinsic.layout(t).map(|[x, y]| [x, y, 0.0]);
                 let edges = [sub(q[1], q[0]), sub(q[2], q[1]), sub(q[0], q[2])];
                 let normal = cross(edges[0], sub(q[2], q[0]));
                 let twice_area = norm(normal);
@@ -126,7 +144,6 @@ impl HeatGeodesic {
                     let v = sub(q[(c + 2) % 3], q[c]);
                     cot[c] = dot(u, v) / twice_area;
                 }
-                edge_sum += norm(edges[0]) + norm(edges[1]) + norm(edges[2]);
                 TriangleFrame {
                     corners: tri.map(|v| v as usize),
                     grad,
@@ -135,36 +152,39 @@ impl HeatGeodesic {
                 }
             })
             .collect();
+        for tri in triangles {
+            let q = tri.map(p);
+            edge_sum += norm(sub(q[1], q[0])) + norm(sub(q[2], q[1])) + norm(sub(q[0], q[2]));
+        }
         let (ring_start, ring) = one_rings(n, triangles, |a, b| norm(sub(p(a), p(b))));
         // Interior edges are counted twice, boundary edges once: close enough for a length scale.
         let mean_edge = edge_sum / (3 * triangles.len()) as f64;
         let time = params.time_factor * mean_edge * mean_edge;
         let heat = factor(
-            &combine(&operators.stiffness, &operators.mass, time, 1.0)?,
+            &combine(&delaunay.stiffness, &delaunay.mass, time, 1.0)?,
             par,
         )?;
         // L is singular (constants); a tiny mass shift makes it definite without moving φ
         // beyond the constant that step (5) removes.
         let poisson = factor(
-            &combine(&operators.stiffness, &operators.mass, 1.0, 1e-9)?,
+            &combine(&delaunay.stiffness, &delaunay.mass, 1.0, 1e-9)?,
             par,
         )?;
         tracing::debug!(
             vertices = n,
             mean_edge,
             time,
-            "heat-method geodesic prepared"
+            flips = intrinsic.flips,
+            "heat-method geodesic prepared on the intrinsic Delaunay triangulation"
         );
         Ok(Self {
             heat,
             poisson,
             frames,
-            mass: operators.mass.clone(),
+            mass: delaunay.mass,
             ring_start,
             ring,
-            chord_positions: params
-                .clamp_to_chord
-                .then(|| positions.iter().map(|q| q.map(|x| x * scale)).collect()),
+            chord_positions: params.clamp_to_chord.then_some(unit_positions),
             time,
             mean_edge,
             block_size: params.block_size,

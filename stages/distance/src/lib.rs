@@ -8,8 +8,9 @@
 //!   by barycentric interpolation of φ, exactly between any two surface points; several
 //!   times combine into one multi-scale metric.
 //! * [`geodesic`]: the alternative metric, surface geodesic distance by the heat method
-//!   (Crane et al. 2013) on the same cotangent operators, with t = 10 h² (DESIGN.md §3: the
-//!   plain t = h² is 23-78 % off on TOSCA meshes with non-Delaunay edges).
+//!   (Crane et al. 2013) on the cotangent operators of the mesh's intrinsic Delaunay
+//!   triangulation, with Crane et al.'s t = h²: on the extrinsic operators of meshes with non-Delaunay
+//!   edges the heat goes negative and some fields under-read by 20-35 %.
 //! * [`cache`]: [`DistanceCache`], one front for both metrics: distance rows (one source to
 //!   every vertex) computed on demand and memoised within a memory bound, plus direct
 //!   vertex-pair distances where the metric has them cheaply.

@@ -53,7 +53,7 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
         eprintln!("skipped: no shared data (set DIFFSYM_DATA)");
         return;
     };
-    for name in ["tosca/cat0.off", "shrec16/kid02.off"] {
+    for name in ["tosca/cat0.off", "shrec16/kid02.off", "shrec16/kid01.off"] {
         let mesh = diffsym_loader::load_mesh(&data.join(name)).unwrap();
         let operators = diffsym_laplacian::assemble(&mesh.positions, &mesh.triangles).unwrap();
         let start = std::time::Instant::now();
@@ -79,7 +79,12 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
         .unwrap();
         let prepared = start.elapsed().as_secs_f64();
         let n = mesh.positions.len();
-        let sources: Vec<u32> = (0..8).map(|i| (i * n / 8) as u32).collect();
+        let mut sources: Vec<u32> = (0..8).map(|i| (i * n / 8) as u32).collect();
+        if name.ends_with("kid01.off") {
+            // On kid01's own operators (18 % of its edges not Delaunay) the heat from 2417 went
+            // negative on 1,142 vertices and its field read 0.41 at 2100, against 0.61 back.
+            sources.extend([2417, 2100]);
+        }
         let start = std::time::Instant::now();
         let rows = geodesic.distances(&sources);
         let per_source = start.elapsed().as_secs_f64() / sources.len() as f64;
@@ -122,14 +127,21 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
             n * sources.len(),
             raw_worst * 100.0
         );
-        // Unclamped, the heat method dips below the chord on under 1 % of the pairs (measured
-        // 0.7 % on cat0, by up to 15 % near sources on sliver triangles).
+        // Unclamped, the heat method at t = h² dips below the chord on a few per cent of the
+        // pairs (measured 7.4 % on cat0, by up to 11 %, in nearly flat regions), which the
+        // clamp removes.
         assert!(
-            (raw_below as f64) < 0.01 * (n * sources.len()) as f64,
+            (raw_below as f64) < 0.12 * (n * sources.len()) as f64,
             "{name}: {raw_below} unclamped distances below the chord (worst {raw_worst})"
         );
+        if name.ends_with("kid01.off") {
+            eprintln!(
+                "kid01: d(2417, 2100) = {:.4}, back {:.4}",
+                rows[8][2100], rows[9][2417]
+            );
+        }
         assert_eq!(undercut, 0, "{name}: distances below the straight line");
-        // Measured worst asymmetry: cat0 1.5 %, kid02 7 %.
+        // Measured worst asymmetry: cat0 3.8 %, kid02 4.0 %, kid01 7.2 %.
         // Edge paths are ~10 % longer than geodesics (DESIGN.md §3); a broken solve is far off.
         assert!(
             (0.85..=1.0).contains(&mean_ratio),
@@ -139,5 +151,13 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
             asymmetry < 0.1,
             "{name}: d(a,b) and d(b,a) differ by {asymmetry}"
         );
+        if name.ends_with("kid01.off") {
+            // Measured 0.589 and 0.592 (the shortest edge path: 0.63).
+            let (there, back) = (rows[8][2100], rows[9][2417]);
+            assert!(
+                (there - back).abs() < 0.03 * back && (0.55..0.63).contains(&there),
+                "kid01: d(2417, 2100) = {there}, d(2100, 2417) = {back}"
+            );
+        }
     }
 }

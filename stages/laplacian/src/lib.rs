@@ -13,6 +13,10 @@
 
 use std::io::Write;
 
+mod intrinsic;
+
+pub use intrinsic::{IntrinsicTriangulation, intrinsic_delaunay};
+
 use faer::sparse::{SparseColMat, Triplet};
 use vec3::{cross, dot, norm, norm2, sub};
 
@@ -121,49 +125,91 @@ pub fn assemble(
         let corners = tri.map(|v| v as usize);
         let p = corners.map(|v| positions[v]);
         let twice_area = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
-        let area = twice_area / 2.0;
         // Corner c is opposite the edge (c+1, c+2).
         let mut cot = [0.0; 3];
-        let mut obtuse_corner = None;
+        let mut squared = [0.0; 3];
         for c in 0..3 {
             let u = sub(p[(c + 1) % 3], p[c]);
             let v = sub(p[(c + 2) % 3], p[c]);
-            let d = dot(u, v);
-            cot[c] = d / twice_area;
-            if d < 0.0 {
-                obtuse_corner = Some(c);
-            }
+            cot[c] = dot(u, v) / twice_area;
+            squared[(c + 2) % 3] = norm2(u);
         }
-        if !cot.iter().all(|c| c.is_finite()) {
+        let corner = Corner {
+            vertices: corners,
+            cot,
+            squared,
+            area: twice_area / 2.0,
+        };
+        if !corner.add_to(&mut mass, &mut triplets) {
             return Err(LaplacianError::Degenerate { triangle: t });
         }
-        total_area += area;
-        match obtuse_corner {
+        total_area += corner.area;
+        obtuse_triangles += usize::from(cot.iter().any(|&c| c < 0.0));
+    }
+    finish(n, mass, &triplets, total_area, obtuse_triangles)
+}
+
+/// One triangle's share of the operators: its corners, the cotangent at each corner, the
+/// squared length of the edge opposite each corner, and its area.
+pub(crate) struct Corner {
+    pub(crate) vertices: [usize; 3],
+    pub(crate) cot: [f64; 3],
+    pub(crate) squared: [f64; 3],
+    pub(crate) area: f64,
+}
+
+impl Corner {
+    /// Adds the triangle's cotangent weights to `triplets` and its mixed Voronoi areas to
+    /// `mass`; false, adding nothing, when a cotangent is not finite.
+    pub(crate) fn add_to(
+        &self,
+        mass: &mut [f64],
+        triplets: &mut Vec<Triplet<usize, usize, f64>>,
+    ) -> bool {
+        let Corner {
+            vertices,
+            cot,
+            squared,
+            area,
+        } = *self;
+        if !cot.iter().all(|c| c.is_finite()) {
+            return false;
+        }
+        match (0..3).find(|&c| cot[c] < 0.0) {
             None => {
                 for c in 0..3 {
                     let (next, prev) = ((c + 1) % 3, (c + 2) % 3);
-                    let to_next = norm2(sub(p[next], p[c]));
-                    let to_prev = norm2(sub(p[prev], p[c]));
                     // Voronoi area of corner c: edges from c weighted by the opposite cotangents.
-                    mass[corners[c]] += (to_next * cot[prev] + to_prev * cot[next]) / 8.0;
+                    mass[vertices[c]] +=
+                        (squared[prev] * cot[prev] + squared[next] * cot[next]) / 8.0;
                 }
             }
             Some(obtuse) => {
-                obtuse_triangles += 1;
                 for c in 0..3 {
-                    mass[corners[c]] += if c == obtuse { area / 2.0 } else { area / 4.0 };
+                    mass[vertices[c]] += if c == obtuse { area / 2.0 } else { area / 4.0 };
                 }
             }
         }
         for c in 0..3 {
-            let (i, j) = (corners[(c + 1) % 3], corners[(c + 2) % 3]);
+            let (i, j) = (vertices[(c + 1) % 3], vertices[(c + 2) % 3]);
             let w = cot[c] / 2.0;
             triplets.push(Triplet::new(i, j, -w));
             triplets.push(Triplet::new(j, i, -w));
             triplets.push(Triplet::new(i, i, w));
             triplets.push(Triplet::new(j, j, w));
         }
+        true
     }
+}
+
+/// Normalises the accumulated mass to unit total area and assembles the stiffness.
+pub(crate) fn finish(
+    n: usize,
+    mut mass: Vec<f64>,
+    triplets: &[Triplet<usize, usize, f64>],
+    total_area: f64,
+    obtuse_triangles: usize,
+) -> Result<Operators, LaplacianError> {
     if !(total_area > 0.0 && total_area.is_finite()) {
         return Err(LaplacianError::ZeroArea(total_area));
     }
@@ -173,7 +219,7 @@ pub fn assemble(
             return Err(LaplacianError::BadMass { vertex, mass: *m });
         }
     }
-    let stiffness = SparseMatrix::try_new_from_triplets(n, n, &triplets)
+    let stiffness = SparseMatrix::try_new_from_triplets(n, n, triplets)
         .map_err(|e| LaplacianError::Assembly(format!("{e:?}")))?;
     let negative_weight_edges = count_negative_off_diagonal(&stiffness);
     tracing::debug!(
