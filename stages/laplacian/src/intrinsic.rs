@@ -313,9 +313,9 @@ mod tests {
         // a linear function is still harmonic at interior vertices (L x = 0 away from the rim).
         let x: Vec<f64> = p.iter().map(|q| q[0]).collect();
         let mut lx = vec![0.0; p.len()];
-        for j in 0..s.ncols() {
+        for (j, xj) in x.iter().enumerate() {
             for (i, &v) in s.row_idx_of_col(j).zip(s.val_of_col(j)) {
-                lx[i] += v * x[j];
+                lx[i] += v * xj;
             }
         }
         let worst = (0..p.len())
