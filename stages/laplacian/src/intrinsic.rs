@@ -10,7 +10,8 @@
 //! normalised gradient points the wrong way.
 //!
 //! An edge whose two sides are not a consistently oriented pair of triangles (a boundary, a
-//! non-manifold or a misoriented edge) is never flipped.
+//! non-manifold or a misoriented edge) is never flipped, nor one whose two triangles have the
+//! same opposite vertex (the flip would make a self-loop; 2 such edges on SHREC'16 kid01).
 
 use std::collections::HashMap;
 
@@ -351,5 +352,45 @@ mod tests {
             assert!((d(0, 1) - l[2]).abs() < 1e-12);
             assert!(q[2][1] > 0.0);
         }
+    }
+
+    #[test]
+    fn kid01_keeps_negative_weights_only_on_its_boundary() {
+        let Some(data) = diffsym_loader::shared_data_dir() else {
+            eprintln!("skipped: no shared data (set DIFFSYM_DATA)");
+            return;
+        };
+        let mesh = diffsym_loader::load_mesh(&data.join("shrec16/kid01.off")).unwrap();
+        let extrinsic = assemble(&mesh.positions, &mesh.triangles).unwrap();
+        let intrinsic = intrinsic_delaunay(&mesh.positions, &mesh.triangles).unwrap();
+        let operators = intrinsic.operators(mesh.positions.len()).unwrap();
+        let mut sides: HashMap<(usize, usize), usize> = HashMap::new();
+        for t in &mesh.triangles {
+            for c in 0..3 {
+                let (a, b) = (t[c] as usize, t[(c + 1) % 3] as usize);
+                *sides.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let mut rim = vec![false; mesh.positions.len()];
+        for (&(a, b), &count) in &sides {
+            if count == 1 {
+                rim[a] = true;
+                rim[b] = true;
+            }
+        }
+        let inside = negative_weights(&operators, 1e-10)
+            .into_iter()
+            .filter(|&(i, j)| !(rim[i] && rim[j]))
+            .count();
+        eprintln!(
+            "kid01: {} negative-weight edges on its own operators, {} flips, {inside} inside after",
+            extrinsic.negative_weight_edges, intrinsic.flips
+        );
+        // Measured: 4,557 edges of 25,765 before, 6,785 flips, and 2 edges (4 entries) left
+        // inside: each is the shared side of two triangles on the same three vertices, whose
+        // flip would make a self-loop, which this triangulation does not allow.
+        assert!(extrinsic.negative_weight_edges > 4000);
+        assert!(inside <= 4, "{inside}");
+        assert!((operators.input_area - extrinsic.input_area).abs() < 1e-9 * extrinsic.input_area);
     }
 }

@@ -8,6 +8,10 @@
 //! L unchanged (cotangents are scale-free) and divides A by the input area, so eigenvalues
 //! are dimensionless: the unit-area sphere has 4π·l(l+1).
 //!
+//! [`intrinsic_delaunay`] flips the mesh to its intrinsic Delaunay triangulation (same surface,
+//! same vertices, non-negative weights) for the heat method's geodesics; the eigenbasis keeps
+//! the mesh's own operators.
+//!
 //! One sparse format serves the whole project: faer's compressed sparse column matrix, which
 //! the eigensolver hands straight to faer's supernodal Cholesky.
 
