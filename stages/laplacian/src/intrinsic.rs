@@ -18,7 +18,7 @@ use std::collections::HashMap;
 use faer::sparse::Triplet;
 
 use crate::vec3::{norm, sub};
-use crate::{Corner, LaplacianError, Operators, finish};
+use crate::{Corner, LaplacianError, Operators, check_triangles, finish};
 
 /// No twin: a boundary, non-manifold or misoriented edge.
 const NONE: usize = usize::MAX;
@@ -100,23 +100,13 @@ pub fn intrinsic_delaunay(
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
 ) -> Result<IntrinsicTriangulation, LaplacianError> {
-    if triangles.is_empty() {
-        return Err(LaplacianError::Empty);
-    }
-    let n = positions.len();
+    check_triangles(triangles, positions.len())?;
     // Halfedge h = 3t + c runs from corner c of triangle t to corner c+1.
     let halfedges = 3 * triangles.len();
     let mut origin = Vec::with_capacity(halfedges);
     let mut length = Vec::with_capacity(halfedges);
-    for (t, tri) in triangles.iter().enumerate() {
+    for tri in triangles {
         for (c, &v) in tri.iter().enumerate() {
-            if v as usize >= n {
-                return Err(LaplacianError::IndexOutOfRange {
-                    triangle: t,
-                    vertex: v,
-                    vertices: n,
-                });
-            }
             let w = tri[(c + 1) % 3] as usize;
             origin.push(v);
             length.push(norm(sub(positions[w], positions[v as usize])));
@@ -234,28 +224,14 @@ pub fn intrinsic_delaunay(
 mod tests {
     use super::*;
     use crate::assemble;
+    use diffsym_loader::procedural::grid;
 
-    /// A planar grid sheared so that about half its diagonals face obtuse angle pairs.
+    /// A planar grid of 1 × 0.5 cells (alternating diagonals), each row shifted `shear` cells
+    /// to the right of the one below, so that about half its diagonals face obtuse angles.
     fn sheared_grid(nx: usize, ny: usize, shear: f64) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
-        let mut positions = Vec::new();
-        for j in 0..=ny {
-            for i in 0..=nx {
-                positions.push([i as f64 + shear * j as f64, j as f64 * 0.5, 0.0]);
-            }
-        }
-        let index = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
-        let mut triangles = Vec::new();
-        for j in 0..ny {
-            for i in 0..nx {
-                let (a, b, c, d) = (
-                    index(i, j),
-                    index(i + 1, j),
-                    index(i + 1, j + 1),
-                    index(i, j + 1),
-                );
-                triangles.push([a, b, c]);
-                triangles.push([a, c, d]);
-            }
+        let (mut positions, triangles) = grid(nx, ny, nx as f64, 0.5 * ny as f64);
+        for p in &mut positions {
+            p[0] += 2.0 * shear * p[1];
         }
         (positions, triangles)
     }
@@ -299,8 +275,13 @@ mod tests {
         );
         let before = negative_weights(&extrinsic, 1e-10);
         let before_rim = before.iter().filter(|&&(i, j)| rim(i) && rim(j)).count();
-        // Measured: 124 entries (62 edges) inside before, none after.
-        assert!(before.len() - before_rim >= 100, "{before:?}");
+        // Measured: 64 entries (32 edges) inside before, none after.
+        assert!(
+            before.len() - before_rim >= 60,
+            "{} inside of {}",
+            before.len() - before_rim,
+            before.len()
+        );
         assert!((operators.input_area - extrinsic.input_area).abs() <= 1e-9 * extrinsic.input_area);
         let total: f64 = operators.mass.iter().sum();
         assert!((total - 1.0).abs() < 1e-12);

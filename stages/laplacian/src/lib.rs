@@ -108,24 +108,13 @@ pub fn assemble(
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
 ) -> Result<Operators, LaplacianError> {
-    if triangles.is_empty() {
-        return Err(LaplacianError::Empty);
-    }
+    check_triangles(triangles, positions.len())?;
     let n = positions.len();
     let mut mass = vec![0.0; n];
     let mut triplets = Vec::with_capacity(12 * triangles.len());
     let mut total_area = 0.0;
     let mut obtuse_triangles = 0;
     for (t, tri) in triangles.iter().enumerate() {
-        for &v in tri {
-            if v as usize >= n {
-                return Err(LaplacianError::IndexOutOfRange {
-                    triangle: t,
-                    vertex: v,
-                    vertices: n,
-                });
-            }
-        }
         let corners = tri.map(|v| v as usize);
         let p = corners.map(|v| positions[v]);
         let twice_area = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
@@ -151,6 +140,27 @@ pub fn assemble(
         obtuse_triangles += usize::from(cot.iter().any(|&c| c < 0.0));
     }
     finish(n, mass, &triplets, total_area, obtuse_triangles)
+}
+
+/// The errors every operator builder checks first: no triangles, or a vertex index past the
+/// `vertices` that exist.
+pub(crate) fn check_triangles(
+    triangles: &[[u32; 3]],
+    vertices: usize,
+) -> Result<(), LaplacianError> {
+    if triangles.is_empty() {
+        return Err(LaplacianError::Empty);
+    }
+    for (t, tri) in triangles.iter().enumerate() {
+        if let Some(&v) = tri.iter().find(|&&v| v as usize >= vertices) {
+            return Err(LaplacianError::IndexOutOfRange {
+                triangle: t,
+                vertex: v,
+                vertices,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// One triangle's share of the operators: its corners, the cotangent at each corner, the
