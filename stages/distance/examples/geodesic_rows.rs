@@ -7,7 +7,7 @@
 //! ```
 //!
 //! OUT_DIR gets `mesh.off`, `sources.txt` (one vertex a line) and, per time factor F (t = F h²,
-//! default 2), `heat_F.txt` (one row of distances per source, unit-area units).
+//! default `HeatParams`' own), `heat_F.txt` (one row of distances per source, unit-area units).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;

@@ -95,7 +95,9 @@ pub struct HeatGeodesic {
 
 impl HeatGeodesic {
     /// Prepares the heat method for a mesh: positions in input units (scaled here by
-    /// 1/√input_area like the operators), the same triangles, and the mesh's operators.
+    /// 1/√input_area like the operators), the same triangles, and the mesh's operators, of
+    /// which only the size and input area are read: L and A are rebuilt on the intrinsic
+    /// Delaunay triangulation.
     pub fn new(
         positions: &[[f64; 3]],
         triangles: &[[u32; 3]],
@@ -115,15 +117,14 @@ impl HeatGeodesic {
             return Err(DistanceError::BadParams(format!("{params:?}")));
         }
         let scale = 1.0 / operators.input_area.sqrt();
-        let p = |v: u32| positions[v as usize].map(|x| x * scale);
         let unit_positions: Vec<[f64; 3]> =
             positions.iter().map(|q| q.map(|x| x * scale)).collect();
+        let p = |v: u32| unit_positions[v as usize];
         let intrinsic = intrinsic_delaunay(&unit_positions, triangles)
             .map_err(|e| DistanceError::Factorization(e.to_string()))?;
         let delaunay = intrinsic
             .operators(n)
             .map_err(|e| DistanceError::Factorization(e.to_string()))?;
-        let mut edge_sum = 0.0;
         let frames: Vec<TriangleFrame> = intrinsic
             .triangles
             .iter()
@@ -152,10 +153,13 @@ impl HeatGeodesic {
                 }
             })
             .collect();
-        for tri in triangles {
-            let q = tri.map(p);
-            edge_sum += norm(sub(q[1], q[0])) + norm(sub(q[2], q[1])) + norm(sub(q[0], q[2]));
-        }
+        let edge_sum: f64 = triangles
+            .iter()
+            .map(|tri| {
+                let q = tri.map(p);
+                norm(sub(q[1], q[0])) + norm(sub(q[2], q[1])) + norm(sub(q[0], q[2]))
+            })
+            .sum();
         let (ring_start, ring) = one_rings(n, triangles, |a, b| norm(sub(p(a), p(b))));
         // Interior edges are counted twice, boundary edges once: close enough for a length scale.
         let mean_edge = edge_sum / (3 * triangles.len()) as f64;

@@ -134,12 +134,6 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
             (raw_below as f64) < 0.12 * (n * sources.len()) as f64,
             "{name}: {raw_below} unclamped distances below the chord (worst {raw_worst})"
         );
-        if name.ends_with("kid01.off") {
-            eprintln!(
-                "kid01: d(2417, 2100) = {:.4}, back {:.4}",
-                rows[8][2100], rows[9][2417]
-            );
-        }
         assert_eq!(undercut, 0, "{name}: distances below the straight line");
         // Measured worst asymmetry: cat0 3.8 %, kid02 4.0 %, kid01 7.2 %.
         // Edge paths are ~10 % longer than geodesics (DESIGN.md §3); a broken solve is far off.
@@ -154,6 +148,7 @@ fn heat_geodesics_on_tosca_cat0_and_kid02_respect_the_bounds() {
         if name.ends_with("kid01.off") {
             // Measured 0.589 and 0.592 (the shortest edge path: 0.63).
             let (there, back) = (rows[8][2100], rows[9][2417]);
+            eprintln!("kid01: d(2417, 2100) = {there:.4}, back {back:.4}");
             assert!(
                 (there - back).abs() < 0.03 * back && (0.55..0.63).contains(&there),
                 "kid01: d(2417, 2100) = {there}, d(2100, 2417) = {back}"
