@@ -218,6 +218,14 @@ struct MeshFile {
     truth: PathBuf,
 }
 
+/// The symmetry whose maps are scored: its rank, kind and what found it ([`MapScore`]).
+#[derive(Debug, Clone, Copy)]
+struct ChosenSymmetry {
+    rank: usize,
+    kind: &'static str,
+    found_by: &'static str,
+}
+
 /// One vertex map's scores.
 #[derive(Debug, Clone, Serialize)]
 struct MapScore {
@@ -225,10 +233,15 @@ struct MapScore {
     d_c: f64,
     /// Fraction of scored vertices within 0.05·√area of the truth.
     within_0_05: f64,
-    /// Rank of the refined symmetry in the search's order (0 is the identity).
+    /// Rank of the refined symmetry in the search's order (0 is the identity; the
+    /// triangulation's own reflection comes after the search's).
     symmetry_rank: usize,
     /// Its kind (`reflection` or `other`).
     symmetry_kind: &'static str,
+    /// What found it: `search`, or `triangulation` (the triangulation's own reflection,
+    /// when none of the search's candidates gave a confirmed dense map; its dense map is not
+    /// moved by GMDS, so its coarse and GMDS maps are the same).
+    found_by: &'static str,
     /// The reflection plane fitted to the map's pairs.
     #[serde(serialize_with = "serialize_plane")]
     plane: ReflectionPlane,
@@ -494,11 +507,25 @@ impl Runner {
             selection,
             &GmdsParams::default(),
             Par::Seq,
-        )?
-        .maps
-        .into_iter()
-        .next()
-        .and_then(|(id, dense)| Some((result.symmetries.iter().find(|s| s.id == id)?, dense)));
+        )?;
+        // The triangulation's own reflection, when the choice made it a dense map, is a
+        // symmetry beside the search's (as in the run's summary).
+        let mut symmetries = result.symmetries;
+        symmetries.extend(chosen.triangulation_symmetry(
+            &distances,
+            &sampling,
+            diffsym_search::Surface {
+                positions: &mesh.positions,
+                triangles: &mesh.triangles,
+            },
+            &params.search,
+        ));
+        let triangulation = chosen.triangulation.as_ref().map(|(id, _)| *id);
+        let chosen = chosen
+            .maps
+            .into_iter()
+            .next()
+            .and_then(|(id, dense)| Some((symmetries.iter().find(|s| s.id == id)?, dense)));
         let (chosen, dense) =
             chosen.ok_or_else(|| Table1Error::NoSymmetry(p.scoring.source.clone()))?;
         let coarse_images: Vec<u32> = sampling
@@ -507,11 +534,18 @@ impl Runner {
             .map(|&s| sources[chosen.dense_map[s as usize] as usize])
             .collect();
         let gmds_seconds = clock.elapsed().as_secs_f64();
-        let rank = chosen.id;
-        let kind = chosen.kind.as_str();
+        let symmetry = ChosenSymmetry {
+            rank: chosen.id,
+            kind: chosen.kind.as_str(),
+            found_by: if Some(chosen.id) == triangulation {
+                "triangulation"
+            } else {
+                "search"
+            },
+        };
         Ok(MeshMaps {
-            coarse: self.score_map(p, &coarse_images, rank, kind)?,
-            gmds: self.score_map(p, &dense.image_vertex, rank, kind)?,
+            coarse: self.score_map(p, &coarse_images, symmetry)?,
+            gmds: self.score_map(p, &dense.image_vertex, symmetry)?,
             coarse_seconds,
             gmds_seconds,
         })
@@ -522,8 +556,7 @@ impl Runner {
         &self,
         p: &Prepared,
         images: &[u32],
-        symmetry_rank: usize,
-        symmetry_kind: &'static str,
+        symmetry: ChosenSymmetry,
     ) -> Result<MapScore, Table1Error> {
         let to_input = &p.mesh.vertex_to_input;
         let mut on_input = vec![None; p.scoring.input_vertices];
@@ -548,8 +581,9 @@ impl Runner {
         Ok(MapScore {
             d_c: scored.d_c,
             within_0_05: scored.within_0_05,
-            symmetry_rank,
-            symmetry_kind,
+            symmetry_rank: symmetry.rank,
+            symmetry_kind: symmetry.kind,
+            found_by: symmetry.found_by,
             plane_error_degrees: plane_angle_degrees(&plane, &p.truth_plane),
             plane,
         })

@@ -38,7 +38,7 @@ use crate::runtime::{
 use crate::spectrum::{CacheOutcome, Spectrum, eigenbasis_through_cache};
 
 /// Version of the per-mesh summary layout; part of the resume key.
-pub const SUMMARY_FORMAT: &str = "diffsym-summary-v6";
+pub const SUMMARY_FORMAT: &str = "diffsym-summary-v7";
 
 /// How many of the best non-identity symmetries GMDS refines by default ("the best few").
 pub const DEFAULT_REFINE: usize = 2;
@@ -242,6 +242,12 @@ pub struct SymmetrySummary {
     /// nearest vertex of each image), input indices: where the run finally sends them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dense_pairs: Option<Vec<[u32; 2]>>,
+    /// What found it: `search` (the branch-and-bound and its seeds), or `triangulation`
+    /// (the triangulation's own reflection, looked for when no candidate's dense map was
+    /// confirmed: [`diffsym_gmds::triangulation_dense_map`]; its dense map is not moved by
+    /// GMDS).
+    #[serde(default = "found_by_search")]
+    pub found_by: String,
     /// Whether GMDS refined it into a dense map (in `maps.arrow`).
     pub refined: bool,
     /// For a symmetry GMDS screened: how far its screened map is from a functional isometry
@@ -254,6 +260,11 @@ pub struct SymmetrySummary {
     /// The extrinsic reflection plane (fig. 4), for a refined reflection.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plane: Option<PlaneSummary>,
+}
+
+/// [`SymmetrySummary::found_by`] of a summary written before the field.
+fn found_by_search() -> String {
+    "search".into()
 }
 
 /// GMDS and the dense map of one refined symmetry in `summary.json`.
@@ -454,6 +465,8 @@ struct RefinedMesh {
     maps: Vec<(usize, DenseMap)>,
     /// (symmetry id, its functional residual) of every screened symmetry.
     residuals: Vec<(usize, f64)>,
+    /// The id of the triangulation's own reflection, when the gmds stage added it.
+    triangulation: Option<usize>,
 }
 
 /// The parameters that change a mesh's results, as recorded in its summary and hashed into
@@ -821,12 +834,29 @@ pub fn run_stream(
                 &options.gmds,
                 Par::Seq,
             )?;
+            // The triangulation's own reflection, when it was made a dense map, is listed
+            // beside the search's symmetries, measured as they are.
+            if let Some(distances) = &targets
+                && let Some(symmetry) = chosen.triangulation_symmetry(
+                    distances,
+                    &m.sampling,
+                    Surface {
+                        positions: &mesh.positions,
+                        triangles: &mesh.triangles,
+                    },
+                    &options.coarse.search,
+                )
+            {
+                m.result.symmetries.push(symmetry);
+            }
+            let triangulation = chosen.triangulation.map(|(id, _)| id);
             let (maps, residuals) = (chosen.maps, chosen.residuals);
             Ok::<_, StageError>(RefinedMesh {
                 symmetric: m,
                 embedding,
                 maps,
                 residuals,
+                triangulation,
             })
         })
         .sink(
@@ -888,6 +918,7 @@ fn report(
         embedding,
         maps,
         residuals,
+        triangulation,
     } = solved;
     let dir = out.join(&envelope.name);
     let truth = data
@@ -938,6 +969,12 @@ fn report(
                         .map(|&(v, _)| [to_input(v), to_input(map.image_vertex[v as usize])])
                         .collect()
                 }),
+                found_by: if Some(s.id) == triangulation {
+                    "triangulation"
+                } else {
+                    "search"
+                }
+                .into(),
                 refined: refined.is_some(),
                 functional_residual: residuals
                     .iter()

@@ -1,14 +1,15 @@
 //! GMDS on `tosca/david1.off` (52,565 vertices) at N = 500, 1,000 and 2,000 samples, from the
 //! coarse reflection the search finds, and the extension of the refined map to every vertex.
 //! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices. N = 2,000
-//! is also timed with the matrix products on two threads.
+//! is also timed with the matrix products on two threads, and the search for the
+//! triangulation's own reflection without a metric map.
 //! `cargo bench -p diffsym-gmds --bench gmds`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{
     GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, place_free_vertices,
-    refine, snap_to_triangulation, spectral_polish,
+    refine, snap_to_triangulation, spectral_polish, triangulation_reflection,
 };
 use diffsym_sampler::SamplingParams;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -133,6 +134,11 @@ fn gmds(c: &mut Criterion) {
             });
         }
     }
+    // The triangulation's own reflection, found without a metric map: the fallback when no
+    // candidate's dense map is confirmed (david1 is one such mesh).
+    group.bench_function("the triangulation's own reflection", |b| {
+        b.iter(|| triangulation_reflection(&surface))
+    });
     group.finish();
 }
 

@@ -3,10 +3,15 @@
 //! the nearest are refined ([`dense_map`]), and a map the triangulation confirms (most of its
 //! vertices snapped onto the triangulation's own symmetry) is preferred.
 
-use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_distance::{DiffusionEmbedding, DistanceMatrix, SurfacePoint};
+use diffsym_sampler::Sampling;
+use diffsym_search::{SearchParams, Symmetry};
 use faer::{MatRef, Par};
 
-use crate::{DenseMap, GeodesicSamples, GmdsError, GmdsParams, Surface, dense_map, screen};
+use crate::{
+    DenseMap, GeodesicSamples, GmdsError, GmdsParams, Surface, dense_map, screen,
+    triangulation_dense_map,
+};
 
 /// Fraction of snapped vertices from which the triangulation confirms a dense map. A snapped
 /// vertex lies on a path of valence-matched steps from a region whose images the map's own
@@ -58,6 +63,37 @@ pub struct Chosen {
     /// ones ([`CONFIRMED_SNAP`]) before the others, each group by the dense map's functional
     /// residual.
     pub maps: Vec<(usize, DenseMap)>,
+    /// When the triangulation's own reflection was made a dense map (none of the candidates'
+    /// maps confirmed: [`crate::triangulation_dense_map`]): the id it has in `maps`, the one
+    /// after the candidates', and its images of the samples.
+    pub triangulation: Option<(usize, Vec<SurfacePoint>)>,
+}
+
+impl Chosen {
+    /// The triangulation's own reflection, when it was made a dense map, as a symmetry to
+    /// list beside the search's: its sample images carried to the dense samples (the nearest
+    /// sample of each image's nearest vertex), measured as the search measures its own
+    /// ([`diffsym_search::Symmetry::measured`] on the search's `distances`, `sampling`,
+    /// `surface` and `params`).
+    pub fn triangulation_symmetry(
+        &self,
+        distances: &DistanceMatrix,
+        sampling: &Sampling,
+        surface: diffsym_search::Surface<'_>,
+        params: &SearchParams,
+    ) -> Option<Symmetry> {
+        let (id, images) = self.triangulation.as_ref()?;
+        let dense_map = images
+            .iter()
+            .map(|p| {
+                let vertex = crate::nearest_vertex(p, surface.triangles) as usize;
+                sampling.nearest.get(vertex).copied().unwrap_or(0)
+            })
+            .collect();
+        Some(Symmetry::measured(
+            *id, dense_map, distances, sampling, surface, params,
+        ))
+    }
 }
 
 /// Whether the triangulation confirms `map` ([`CONFIRMED_SNAP`]).
@@ -84,6 +120,7 @@ pub fn choose_dense_maps(
     let mut chosen = Chosen {
         residuals: Vec::new(),
         maps: Vec::new(),
+        triangulation: None,
     };
     if selection.refine == 0 {
         return Ok(chosen);
@@ -119,6 +156,29 @@ pub fn choose_dense_maps(
                 break;
             }
         }
+    }
+    // No candidate became a confirmed map: on a mesh triangulated symmetrically, the
+    // triangulation's own reflection, found without a metric map, is one more (kid12, whose
+    // search found only two candidates, both front-to-back swaps).
+    if !chosen.maps.iter().any(|(_, map)| confirmed(map))
+        && let Some(map) = triangulation_dense_map(
+            data.embedding,
+            data.eigenvectors,
+            data.mass,
+            data.surface,
+            data.sources,
+            par,
+        )?
+    {
+        let id = candidates.iter().map(|(id, _)| id + 1).max().unwrap_or(1);
+        tracing::debug!(
+            id,
+            snapped = map.snapped,
+            residual = map.functional_residual,
+            "the triangulation's own reflection"
+        );
+        chosen.triangulation = Some((id, map.samples.images.clone()));
+        chosen.maps.push((id, map));
     }
     chosen.maps.sort_by(|a, b| {
         confirmed(&b.1)

@@ -25,7 +25,7 @@ pub mod spectral;
 
 pub use choice::{Chosen, MeshData, Selection, choose_dense_maps};
 pub use geodesic::{GeodesicSamples, refine_geodesic};
-pub use snap::{Snapped, snap_to_triangulation};
+pub use snap::{Snapped, snap_to_triangulation, triangulation_reflection};
 pub use spectral::{SpectralMap, SpectralParams, place_free_vertices, spectral_polish};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
@@ -1049,6 +1049,91 @@ fn extend_and_polish(
         snap_seconds,
         functional_residual,
     })
+}
+
+/// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
+/// `None` where the triangulation has none: the vertices it reaches keep their
+/// combinatorial images, every other one is placed by a functional map fitted on them
+/// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`).
+/// GMDS does not move it: its images are exact where the triangulation is symmetric, and on
+/// a glued mesh whose metric prefers a wrong map GMDS drags them towards that one (measured
+/// on kid12: refined from these images, 0.46 of the vertices snapped again, against 0.72
+/// here). Its `samples` record the stress of its sample images in `embedding`, before and
+/// after alike, with no sweep.
+pub fn triangulation_dense_map(
+    embedding: &DiffusionEmbedding,
+    eigenvectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    sources: &[u32],
+    par: Par,
+) -> Result<Option<DenseMap>, GmdsError> {
+    let clock = Instant::now();
+    let Some(found) = triangulation_reflection(surface) else {
+        return Ok(None);
+    };
+    let (image_vertex, vertices) = place_free_vertices(
+        eigenvectors,
+        mass,
+        surface,
+        &found.image_vertex,
+        &found.snapped,
+        &SpectralParams::default(),
+        par,
+    )?;
+    let snap_seconds = clock.elapsed().as_secs_f64();
+    let images: Vec<SurfacePoint> = sources
+        .iter()
+        .map(|&v| {
+            vertices
+                .get(v as usize)
+                .copied()
+                .ok_or_else(|| GmdsError::BadInput(format!("sample {v} outside the mesh")))
+        })
+        .collect::<Result<_, _>>()?;
+    check_inputs(embedding, surface, sources, &images)?;
+    let clock = Instant::now();
+    let target = {
+        let placed = Mat::from_fn(sources.len(), embedding.dimension(), |i, c| {
+            embedding.vertex(sources[i])[c]
+        });
+        pairwise_distances(placed.as_ref(), par)
+    };
+    let coords: Vec<f64> = images
+        .iter()
+        .flat_map(|p| embedding.point(p, &surface.triangles))
+        .collect();
+    let fit = measure(&target, &coords, embedding.dimension(), par);
+    let samples = Refined {
+        images,
+        stress_before: fit.stress,
+        stress_after: fit.stress,
+        max_before: fit.max,
+        max_after: fit.max,
+        iterations: 0,
+        seconds: clock.elapsed().as_secs_f64(),
+    };
+    let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+    let functional_residual = diffsym_search::spectral::functional_residual(
+        eigenvectors,
+        &every,
+        &image_vertex,
+        mass,
+        diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+    )
+    .map_err(|e| GmdsError::BadInput(e.to_string()))?;
+    let involution = involution_fraction(surface, &image_vertex);
+    Ok(Some(DenseMap {
+        samples,
+        vertices,
+        image_vertex,
+        involution,
+        extension_seconds: 0.0,
+        polish_seconds: 0.0,
+        snapped: found.fraction(),
+        snap_seconds,
+        functional_residual,
+    }))
 }
 
 /// A candidate symmetry after the cheap first half of [`refine`], for choosing which

@@ -185,6 +185,8 @@ enum Deferral<'a> {
     /// Takes it only where these images (the regions' vote) give the new corner the same
     /// image: two lines of evidence agree.
     WhereVoted(&'a [u32]),
+    /// Never takes it: the growth stays in its seed's own piece of symmetric triangulation.
+    Never,
 }
 
 /// A growing combinatorial map with the means to undo a trial.
@@ -241,6 +243,19 @@ impl Growth {
         reverses: bool,
         limit: usize,
     ) {
+        self.grow_with(mesh, seed, corners, reverses, limit, Deferral::Last);
+    }
+
+    /// [`Growth::grow`], with steps whose valences differ taken as `deferral` says.
+    fn grow_with(
+        &mut self,
+        mesh: &Combinatorics<'_>,
+        seed: u32,
+        corners: [u32; 3],
+        reverses: bool,
+        limit: usize,
+        deferral: Deferral<'_>,
+    ) {
         self.stamp += 1;
         let t = mesh.triangles[seed as usize];
         for (v, w) in t.into_iter().zip(corners) {
@@ -252,7 +267,7 @@ impl Growth {
         self.deferred = 0;
         self.queue
             .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
-        self.spread(mesh, reverses, limit, Deferral::Last);
+        self.spread(mesh, reverses, limit, deferral);
     }
 
     /// Grows the map from the vertices `accepted`, whose images `image` are taken as
@@ -336,7 +351,7 @@ impl Growth {
                         continue;
                     }
                     Deferral::WhereVoted(votes) if votes.get(z as usize) == Some(&iz) => {}
-                    Deferral::WhereVoted(_) => continue,
+                    Deferral::WhereVoted(_) | Deferral::Never => continue,
                 }
             }
             self.face_stamp[across as usize] = self.stamp;
@@ -767,6 +782,190 @@ pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped
     result
 }
 
+/// Seed triangles [`triangulation_reflection`] tries, each against every triangle of the
+/// mesh whose corners match the seed's in valence, boundary and the valences around them.
+const SEARCH_SEEDS: usize = 24;
+/// [`triangulation_reflection`] stops trying seeds once its pieces reach this fraction of the
+/// vertices.
+const SEARCH_ENOUGH: f64 = 0.9;
+/// The least fraction of the vertices the pieces of [`triangulation_reflection`] must reach
+/// to be returned.
+const SEARCH_LEAST: f64 = 0.2;
+/// A piece of [`triangulation_reflection`] joins those before it when the joined images send
+/// at least this fraction of its images that fall among them back where they came from (a
+/// reflection is an involution): the same symmetry seen from another seed, not a different
+/// one ([`agrees`]).
+const PIECES_AGREE: f64 = 0.9;
+/// A trial of [`triangulation_reflection`] that passes at [`TRIAL_STEPS`] is grown this many
+/// times further and judged again before it is grown over its whole piece: on a regular
+/// patch a shifted copy of the reflection (a glide) survives the first judgement and dies
+/// here (measured on TOSCA david1: without it, 822 full growths and 40 s).
+const SEARCH_LONGER: usize = 8;
+
+/// The triangulation's own orientation-reversing symmetry, found from the triangulation
+/// alone. Why: where no metric map comes near the true reflection (a glued kid whose search
+/// found only wrong candidates), no metric map can propose the seeds' images, so every
+/// triangle of the mesh is tried as the image of a few seed triangles. Each seed's best trial
+/// grows over its own piece of symmetric triangulation only (never across a step whose
+/// valences differ, so not past a glued contact or a seam); the seeds' pieces are joined in
+/// seed order where they agree with those before them ([`PIECES_AGREE`]), and a seed inside
+/// what is joined already is skipped.
+/// Returned as [`snap_to_triangulation`] leaves a map: the joined vertices snapped, every
+/// other one given the image of the nearest snapped vertex. `None` when the pieces reach
+/// less than [`SEARCH_LEAST`] of the vertices (a mesh whose halves are triangulated
+/// differently).
+pub fn triangulation_reflection(surface: &Surface) -> Option<Snapped> {
+    let n = surface.fans.len();
+    let triangles = surface.triangles();
+    let faces = triangles.len();
+    let mesh = Combinatorics::new(n, triangles);
+    // Around each vertex, its neighbours' signatures (sorted, so independent of where the
+    // ring starts and of its direction): a seed corner's image must match it, which leaves
+    // few of the mesh's triangles to try.
+    let ring: Vec<Vec<u64>> = mesh
+        .neighbours
+        .iter()
+        .map(|around| {
+            let mut ring: Vec<u64> = around.iter().map(|&w| mesh.signature[w as usize]).collect();
+            ring.sort_unstable();
+            ring
+        })
+        .collect();
+    let matches = |v: u32, w: u32| mesh.alike(v, w) && ring[v as usize] == ring[w as usize];
+    let mut growth = Growth::new(n, faces);
+    let stride = (0..)
+        .map(|k| (faces as f64 * GOLDEN_SECTION) as usize + k)
+        .find(|&s| gcd(s, faces.max(1)) == 1)
+        .unwrap_or(1);
+    // Whether the trial just grown is refused, as [`Trial::best_image`] refuses its own
+    // (less the agreement with a metric map, which there is none of here).
+    let refused = |growth: &Growth| {
+        let grown = growth.assigned.len();
+        let fixed = growth
+            .assigned
+            .iter()
+            .filter(|&&v| mesh.within_two_rings(v, growth.image[v as usize]))
+            .count();
+        !growth.newly_contested.is_empty() || 2 * fixed > grown || grown < MIN_GROWN
+    };
+    let piece_of = |growth: &Growth| -> Vec<(u32, u32)> {
+        growth
+            .assigned
+            .iter()
+            .filter(|&&v| !growth.contested[v as usize])
+            .map(|&v| (v, growth.image[v as usize]))
+            .collect()
+    };
+    let mut image_vertex = vec![NONE; n];
+    let mut claimed = vec![false; n];
+    let (mut index, mut trials, mut joined, mut reached) = (0usize, 0usize, 0usize, 0usize);
+    for _ in 0..SEARCH_SEEDS.min(faces) {
+        index = (index + stride) % faces.max(1);
+        let seed = index as u32;
+        let corners = triangles[index];
+        if corners
+            .iter()
+            .any(|&v| v as usize >= n || image_vertex[v as usize] != NONE)
+        {
+            continue;
+        }
+        let mut best: Option<Vec<(u32, u32)>> = None;
+        for &[p, q, r] in triangles {
+            for image in [[p, r, q], [r, q, p], [q, p, r]] {
+                if !corners.iter().zip(image).all(|(&v, w)| matches(v, w)) {
+                    continue;
+                }
+                trials += 1;
+                let mut doomed = false;
+                for limit in [TRIAL_STEPS, SEARCH_LONGER * TRIAL_STEPS] {
+                    if !doomed {
+                        growth.grow_with(&mesh, seed, image, true, limit, Deferral::Never);
+                        doomed = refused(&growth);
+                        growth.undo();
+                    }
+                }
+                if doomed {
+                    continue;
+                }
+                growth.grow_with(&mesh, seed, image, true, usize::MAX, Deferral::Never);
+                let piece = piece_of(&growth);
+                growth.undo();
+                if best.as_ref().is_none_or(|b| piece.len() > b.len()) {
+                    best = Some(piece);
+                }
+            }
+        }
+        let Some(piece) = best else {
+            continue;
+        };
+        if reached > 0 && !agrees(&mesh, &image_vertex, &piece) {
+            continue;
+        }
+        joined += 1;
+        for (v, w) in piece {
+            if image_vertex[v as usize] == NONE && !claimed[w as usize] {
+                image_vertex[v as usize] = w;
+                claimed[w as usize] = true;
+                reached += 1;
+            }
+        }
+        if reached as f64 >= SEARCH_ENOUGH * n as f64 {
+            break;
+        }
+    }
+    tracing::debug!(trials, joined, reached, "triangulation reflection");
+    if (reached as f64) < SEARCH_LEAST * n as f64 {
+        return None;
+    }
+    let snapped: Vec<bool> = image_vertex.iter().map(|&w| w != NONE).collect();
+    // The vertices not reached take the image of the nearest reached one (breadth first).
+    let mut queue: std::collections::VecDeque<u32> =
+        (0..n as u32).filter(|&v| snapped[v as usize]).collect();
+    while let Some(v) = queue.pop_front() {
+        for &w in &mesh.neighbours[v as usize] {
+            if image_vertex[w as usize] == NONE {
+                image_vertex[w as usize] = image_vertex[v as usize];
+                queue.push_back(w);
+            }
+        }
+    }
+    // A vertex of a piece of the mesh the region never reached keeps itself.
+    for (v, w) in image_vertex.iter_mut().enumerate() {
+        if *w == NONE {
+            *w = v as u32;
+        }
+    }
+    Some(Snapped {
+        image_vertex,
+        snapped,
+        regions: joined,
+        reverses_orientation: Some(true),
+    })
+}
+
+/// Whether `piece` agrees with the images joined so far ([`PIECES_AGREE`]): a reflection is
+/// an involution, so where the piece sends a vertex into what is joined, the joined image
+/// there must be that vertex again (or a neighbour of it). Measured: the wrong pieces (on
+/// regular patches of TOSCA horse1 and david1, 44-169 vertices) send all their images into
+/// joined vertices and none back; a right piece that is its own mirror (kid12's second, 3,021
+/// vertices) sends none there and joins unchecked. Adjacency is no test: across a glued
+/// contact a piece's vertices neighbour joined ones whose images lie far from theirs
+/// (kid12: 1 of 17 such pairs near).
+fn agrees(mesh: &Combinatorics<'_>, joined: &[u32], piece: &[(u32, u32)]) -> bool {
+    let (mut checked, mut agreeing) = (0usize, 0usize);
+    for &(v, w) in piece {
+        let back = joined[w as usize];
+        if back == NONE {
+            continue;
+        }
+        checked += 1;
+        agreeing +=
+            usize::from(back == v || mesh.neighbours[v as usize].binary_search(&back).is_ok());
+    }
+    tracing::trace!(size = piece.len(), checked, agreeing, "triangulation piece");
+    agreeing as f64 >= PIECES_AGREE * checked as f64
+}
+
 /// Unsnaps every vertex whose image another snapped vertex shares.
 fn drop_double_claims(image: &[u32], snapped: &mut [bool]) {
     let mut claims = vec![0u32; image.len()];
@@ -921,5 +1120,95 @@ mod tests {
         let snapped = snap_to_triangulation(&surface, &identity);
         assert_eq!(snapped.fraction(), 0.0);
         assert_eq!(snapped.image_vertex, identity);
+    }
+
+    /// A SIDE × SIDE grid whose cells are split by diagonals chosen by a fixed pseudo-random
+    /// sequence: irregular, so that it has none of a regular lattice's many symmetries.
+    /// `mirrored`: the cells right of the middle take the mirror images of those left of it,
+    /// so that the left-right reflection is the triangulation's one symmetry (but the
+    /// identity); otherwise it has none. The cells left of the middle in the rows of `seam`
+    /// are split in four around a centre vertex, as in [`grid_with_seam`].
+    fn scrambled_grid(mirrored: bool, seam: std::ops::Range<u32>) -> Surface {
+        let at = |i: u32, j: u32| j * SIDE + i;
+        let mut state = 0x2545_f491_u32;
+        let mut diagonal = |_: u32| {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state & 1 == 0
+        };
+        let half = (SIDE - 1) / 2;
+        let mut triangles = Vec::new();
+        let mut vertices = SIDE * SIDE;
+        for j in 0..SIDE - 1 {
+            let left: Vec<bool> = (0..SIDE - 1).map(&mut diagonal).collect();
+            for i in 0..SIDE - 1 {
+                let (v00, v10, v01, v11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+                // The mirror image of a cell split along one diagonal is split along the other.
+                let anti = if mirrored && i >= half {
+                    !left[(SIDE - 2 - i) as usize]
+                } else {
+                    left[i as usize]
+                };
+                if seam.contains(&j) && i < half {
+                    let c = vertices;
+                    vertices += 1;
+                    triangles.extend([[v00, v10, c], [v10, v11, c], [v11, v01, c], [v01, v00, c]]);
+                } else if anti {
+                    triangles.extend([[v00, v10, v01], [v10, v11, v01]]);
+                } else {
+                    triangles.extend([[v00, v10, v11], [v00, v11, v01]]);
+                }
+            }
+        }
+        Surface::new(vertices as usize, &triangles)
+    }
+
+    #[test]
+    fn the_triangulations_reflection_is_found_without_a_metric_map() {
+        let surface = scrambled_grid(true, 0..0);
+        let truth = reflection();
+        let found = triangulation_reflection(&surface).expect("the mirrored grid's reflection");
+        assert_eq!(found.reverses_orientation, Some(true));
+        let wrong = (0..truth.len())
+            .filter(|&v| found.snapped[v] && found.image_vertex[v] != truth[v])
+            .count();
+        assert_eq!(wrong, 0, "vertices given a wrong image");
+        assert!(found.fraction() >= 0.9, "reached {}", found.fraction());
+    }
+
+    #[test]
+    fn the_pieces_on_both_sides_of_a_seam_are_joined() {
+        // The seam's band is triangulated differently left and right, so no growth crosses
+        // it: the pieces above and below are found from seeds of their own and joined.
+        let seam = 12..15;
+        let surface = scrambled_grid(true, seam.clone());
+        let grid_vertices = (SIDE * SIDE) as usize;
+        let truth = reflection();
+        let found = triangulation_reflection(&surface).expect("the reflection off the seam");
+        let wrong = (0..grid_vertices)
+            .filter(|&v| found.snapped[v] && found.image_vertex[v] != truth[v])
+            .count();
+        assert_eq!(wrong, 0, "vertices given a wrong image");
+        let row = |v: usize| v as u32 / SIDE;
+        let above: Vec<usize> = (0..grid_vertices)
+            .filter(|&v| row(v) > seam.end + 1)
+            .collect();
+        let below: Vec<usize> = (0..grid_vertices)
+            .filter(|&v| row(v) + 1 < seam.start)
+            .collect();
+        for (side, piece) in [("above", above), ("below", below)] {
+            let reached = piece.iter().filter(|&&v| found.snapped[v]).count();
+            assert!(
+                reached as f64 >= 0.9 * piece.len() as f64,
+                "{reached} of the {} vertices {side} the seam reached",
+                piece.len()
+            );
+        }
+    }
+
+    #[test]
+    fn a_triangulation_without_a_reflection_has_none_to_find() {
+        assert!(triangulation_reflection(&scrambled_grid(false, 0..0)).is_none());
     }
 }

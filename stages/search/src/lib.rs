@@ -218,6 +218,66 @@ pub struct Symmetry {
     pub reversed_fraction: f64,
 }
 
+impl Symmetry {
+    /// A symmetry found outside the search, the dense-sample map `dense_map` (per dense
+    /// sample, the index of its image sample), measured as [`search`] measures its own on
+    /// the whole dense set (dense distortion with the fold factor, eq. 6's L∞ over the
+    /// representatives, orientation) but not refined, so that the run can list it beside
+    /// them. `id` is its place in that list.
+    pub fn measured(
+        id: usize,
+        dense_map: Vec<u32>,
+        distances: &DistanceMatrix,
+        sampling: &Sampling,
+        surface: Surface<'_>,
+        params: &SearchParams,
+    ) -> Symmetry {
+        let k = sampling.sparse.min(dense_map.len());
+        let diameter = (0..k)
+            .flat_map(|i| (0..k).map(move |j| (i, j)))
+            .map(|(i, j)| distances.get(i, j))
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
+        let fine_params = DenseRefinement {
+            step: params.dense.step / 2.0,
+            wide: params.dense.wide / 2.0,
+            ..params.dense.clone()
+        };
+        let hoods = Neighbourhoods::new(distances, sampling.dense_radius, &fine_params);
+        let triangles = oriented_cell_triangles(&sampling.nearest, surface.triangles);
+        let reversed = reversed_fraction(
+            &triangles,
+            &dense_map,
+            &sampling.points,
+            surface,
+            &vertex_normals(surface),
+        );
+        let dense_distortion = local_distortion(distances, &hoods, &dense_map);
+        let folded = reversed.min(1.0 - reversed);
+        let images = dense_map[..k].to_vec();
+        let points = &sampling.points;
+        Symmetry {
+            id,
+            kind: if reversed > 0.5 {
+                SymmetryKind::Reflection
+            } else {
+                SymmetryKind::Other
+            },
+            distortion: dense_distortion * (1.0 + params.dense.fold_weight * folded),
+            max_distortion: distortion_of(distances, &images, Distortion::Max) / diameter,
+            dense_distortion,
+            pairs: images
+                .iter()
+                .enumerate()
+                .map(|(i, &image)| (points[i], points[image as usize]))
+                .collect(),
+            images,
+            dense_map,
+            reversed_fraction: reversed,
+        }
+    }
+}
+
 /// Why the enumeration stopped early, if it did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BudgetHit {
