@@ -4,6 +4,8 @@
 //! exactly to their partner or to a neighbour of it, and the time.
 //!
 //! `cargo run --release -p diffsym-gmds --example triangulation_eval -- shrec16/kid12.off tosca/david1.off`
+//! (meshes relative to the shared data, their ground truth found by name; `MESH=TRUTH` names
+//! the ground-truth file, e.g. for a copy written by `diffsym perturb`).
 
 use diffsym_gmds::{Surface, triangulation_reflection};
 use diffsym_loader::ground_truth::SymmetryGroundTruth;
@@ -14,7 +16,11 @@ fn main() {
         eprintln!("no shared data (set DIFFSYM_DATA)");
         std::process::exit(2);
     };
-    for name in std::env::args().skip(1) {
+    for arg in std::env::args().skip(1) {
+        let (name, truth_path) = match arg.split_once('=') {
+            Some((name, truth)) => (name.to_string(), std::path::PathBuf::from(truth)),
+            None => (arg.clone(), SymmetryGroundTruth::path_for(&data, &arg)),
+        };
         let mesh = match diffsym_loader::load_mesh(&data.join(&name)) {
             Ok(mesh) => mesh,
             Err(e) => {
@@ -22,7 +28,7 @@ fn main() {
                 continue;
             }
         };
-        let truth = match SymmetryGroundTruth::read(&SymmetryGroundTruth::path_for(&data, &name)) {
+        let truth = match SymmetryGroundTruth::read(&truth_path) {
             Ok(truth) => truth.on_cleaned(&mesh),
             Err(e) => {
                 eprintln!("{name}: {e}");
