@@ -233,18 +233,8 @@ impl Symmetry {
         params: &SearchParams,
     ) -> Symmetry {
         let k = sampling.sparse.min(dense_map.len());
-        let diameter = (0..k)
-            .flat_map(|i| (0..k).map(move |j| (i, j)))
-            .map(|(i, j)| distances.get(i, j))
-            .fold(0.0, f64::max)
-            .max(f64::MIN_POSITIVE);
-        let fine_params = DenseRefinement {
-            step: params.dense.step / 2.0,
-            wide: params.dense.wide / 2.0,
-            ..params.dense.clone()
-        };
-        let hoods = Neighbourhoods::new(distances, sampling.dense_radius, &fine_params);
-        let triangles = oriented_cell_triangles(&sampling.nearest, surface.triangles);
+        let diameter = representatives_diameter(distances, k);
+        let (hoods, triangles) = whole_dense_set(distances, sampling, surface, &params.dense);
         let reversed = reversed_fraction(
             &triangles,
             &dense_map,
@@ -276,6 +266,35 @@ impl Symmetry {
             reversed_fraction: reversed,
         }
     }
+}
+
+/// The largest distance among the first `k` dense samples (the representatives): the
+/// search's distortions are relative to it.
+fn representatives_diameter(distances: &DistanceMatrix, k: usize) -> f64 {
+    (0..k)
+        .flat_map(|i| (0..k).map(move |j| (i, j)))
+        .map(|(i, j)| distances.get(i, j))
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE)
+}
+
+/// The neighbourhoods and oriented cell triangles of the whole dense set, where the maps are
+/// measured last: with the step and wide radii of `dense` halved (the maps are close there).
+fn whole_dense_set(
+    distances: &DistanceMatrix,
+    sampling: &Sampling,
+    surface: Surface<'_>,
+    dense: &DenseRefinement,
+) -> (Neighbourhoods, Vec<[u32; 3]>) {
+    let fine = DenseRefinement {
+        step: dense.step / 2.0,
+        wide: dense.wide / 2.0,
+        ..dense.clone()
+    };
+    (
+        Neighbourhoods::new(distances, sampling.dense_radius, &fine),
+        oriented_cell_triangles(&sampling.nearest, surface.triangles),
+    )
 }
 
 /// Why the enumeration stopped early, if it did.
@@ -338,11 +357,7 @@ pub fn search(
 ) -> SearchResult {
     let start = Instant::now();
     let k = sampling.sparse;
-    let diameter = (0..k)
-        .flat_map(|i| (0..k).map(move |j| (i, j)))
-        .map(|(i, j)| distances.get(i, j))
-        .fold(0.0, f64::max)
-        .max(f64::MIN_POSITIVE);
+    let diameter = representatives_diameter(distances, k);
     // Parts of a representative's own chain inside the eq. 10 ball around it are the
     // identity's basin: leaving them out keeps near-identity variants from filling the
     // enumeration (measured: on most kids they did, and only the identity remained).
@@ -498,14 +513,8 @@ pub fn search(
     kept.truncate(params.max_symmetries.max(1));
     // Carry each kept map from the ranking scale to the whole dense set.
     if coarse.distances.len() < n {
-        // The whole dense set, with the step and wide radii halved (the maps are close).
-        let fine_params = DenseRefinement {
-            step: params.dense.step / 2.0,
-            wide: params.dense.wide / 2.0,
-            ..params.dense.clone()
-        };
-        let fine_hoods = Neighbourhoods::new(distances, sampling.dense_radius, &fine_params);
-        let fine_triangles = oriented_cell_triangles(&sampling.nearest, surface.triangles);
+        let (fine_hoods, fine_triangles) =
+            whole_dense_set(distances, sampling, surface, &params.dense);
         for r in kept.iter_mut().skip(1) {
             let mut map = carry(distances, &coarse, &r.dense_map);
             refine_dense(
