@@ -520,7 +520,7 @@ impl Runner {
             },
             &params.search,
         ));
-        let triangulation = chosen.triangulation.as_ref().map(|(id, _)| *id);
+        let triangulation = chosen.triangulation;
         let chosen = chosen
             .maps
             .into_iter()

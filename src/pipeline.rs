@@ -849,7 +849,7 @@ pub fn run_stream(
             {
                 m.result.symmetries.push(symmetry);
             }
-            let triangulation = chosen.triangulation.map(|(id, _)| id);
+            let triangulation = chosen.triangulation;
             let (maps, residuals) = (chosen.maps, chosen.residuals);
             Ok::<_, StageError>(RefinedMesh {
                 symmetric: m,

@@ -65,8 +65,8 @@ pub struct Chosen {
     pub maps: Vec<(usize, DenseMap)>,
     /// When the triangulation's own reflection was made a dense map (none of the candidates'
     /// maps confirmed: [`crate::triangulation_dense_map`]): the id it has in `maps`, the one
-    /// after the candidates', and its images of the samples.
-    pub triangulation: Option<(usize, Vec<SurfacePoint>)>,
+    /// after the candidates'.
+    pub triangulation: Option<usize>,
 }
 
 impl Chosen {
@@ -82,8 +82,11 @@ impl Chosen {
         surface: diffsym_search::Surface<'_>,
         params: &SearchParams,
     ) -> Option<Symmetry> {
-        let (id, images) = self.triangulation.as_ref()?;
-        let dense_map = images
+        let id = self.triangulation?;
+        let (_, map) = self.maps.iter().find(|(m, _)| *m == id)?;
+        let dense_map = map
+            .samples
+            .images
             .iter()
             .map(|p| {
                 let vertex = crate::nearest_vertex(p, surface.triangles) as usize;
@@ -91,7 +94,7 @@ impl Chosen {
             })
             .collect();
         Some(Symmetry::measured(
-            *id, dense_map, distances, sampling, surface, params,
+            id, dense_map, distances, sampling, surface, params,
         ))
     }
 }
@@ -177,7 +180,7 @@ pub fn choose_dense_maps(
             residual = map.functional_residual,
             "the triangulation's own reflection"
         );
-        chosen.triangulation = Some((id, map.samples.images.clone()));
+        chosen.triangulation = Some(id);
         chosen.maps.push((id, map));
     }
     chosen.maps.sort_by(|a, b| {
