@@ -126,6 +126,7 @@ fn gmds(c: &mut Criterion) {
                         &surface,
                         &snapped.image_vertex,
                         &snapped.snapped,
+                        None,
                         &SpectralParams::default(),
                         Par::Seq,
                     )

@@ -162,7 +162,13 @@ pub fn choose_dense_maps(
     }
     // No candidate became a confirmed map: on a mesh triangulated symmetrically, the
     // triangulation's own reflection, found without a metric map, is one more (kid12, whose
-    // search found only two candidates, both front-to-back swaps).
+    // search found only two candidates, both front-to-back swaps). The vertices it does not
+    // reach may also start from the refined map nearest a functional isometry.
+    let nearest_isometry = chosen
+        .maps
+        .iter()
+        .map(|(_, map)| map)
+        .min_by(|a, b| a.functional_residual.total_cmp(&b.functional_residual));
     if !chosen.maps.iter().any(|(_, map)| confirmed(map))
         && let Some(map) = triangulation_dense_map(
             data.embedding,
@@ -170,6 +176,7 @@ pub fn choose_dense_maps(
             data.mass,
             data.surface,
             data.sources,
+            nearest_isometry.map(|map| map.image_vertex.as_slice()),
             par,
         )?
     {

@@ -1024,6 +1024,7 @@ fn extend_and_polish(
             surface,
             &snap.image_vertex,
             &snap.snapped,
+            None,
             &SpectralParams::default(),
             par,
         )?
@@ -1054,8 +1055,14 @@ fn extend_and_polish(
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
 /// `None` where the triangulation has none: the vertices it reaches keep their
 /// combinatorial images, every other one is placed by a functional map fitted on them
-/// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`).
-/// GMDS does not move it: its images are exact where the triangulation is symmetric, and on
+/// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
+/// starting from the nearest reached vertex's image, and with `second_start` (another map's
+/// image of every vertex) also from there: the placement nearer a functional isometry (lower
+/// functional residual) is kept. Why both: on david1's glued copy the triangulation reaches
+/// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
+/// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all
+/// the wrong swap, the metric start is the one further from an isometry (residual 0.65
+/// against 0.28). GMDS does not move it: its images are exact where the triangulation is symmetric, and on
 /// a glued mesh whose metric prefers a wrong map GMDS drags them towards that one (measured
 /// on kid12: refined from these images, 0.46 of the vertices snapped again, against 0.72
 /// here). Its `samples` record the stress of its sample images in `embedding`, before and
@@ -1066,21 +1073,48 @@ pub fn triangulation_dense_map(
     mass: &[f64],
     surface: &Surface,
     sources: &[u32],
+    second_start: Option<&[u32]>,
     par: Par,
 ) -> Result<Option<DenseMap>, GmdsError> {
     let clock = Instant::now();
     let Some(found) = triangulation_reflection(surface) else {
         return Ok(None);
     };
-    let (image_vertex, vertices) = place_free_vertices(
-        eigenvectors,
-        mass,
-        surface,
-        &found.image_vertex,
-        &found.snapped,
-        &SpectralParams::default(),
-        par,
-    )?;
+    let place = |second: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+        let (image_vertex, vertices) = place_free_vertices(
+            eigenvectors,
+            mass,
+            surface,
+            &found.image_vertex,
+            &found.snapped,
+            second,
+            &SpectralParams::default(),
+            par,
+        )?;
+        let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+        let residual = diffsym_search::spectral::functional_residual(
+            eigenvectors,
+            &every,
+            &image_vertex,
+            mass,
+            diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+        )
+        .map_err(|e| GmdsError::BadInput(e.to_string()))?;
+        Ok((image_vertex, vertices, residual))
+    };
+    let mut placed = place(None)?;
+    if second_start.is_some() {
+        let other = place(second_start)?;
+        tracing::debug!(
+            own = placed.2,
+            second = other.2,
+            "functional residuals of the free vertices placed from each start"
+        );
+        if other.2 < placed.2 {
+            placed = other;
+        }
+    }
+    let (image_vertex, vertices, functional_residual) = placed;
     let snap_seconds = clock.elapsed().as_secs_f64();
     let images: Vec<SurfacePoint> = sources
         .iter()
@@ -1113,15 +1147,6 @@ pub fn triangulation_dense_map(
         iterations: 0,
         seconds: clock.elapsed().as_secs_f64(),
     };
-    let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
-    let functional_residual = diffsym_search::spectral::functional_residual(
-        eigenvectors,
-        &every,
-        &image_vertex,
-        mass,
-        diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
-    )
-    .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     let involution = involution_fraction(surface, &image_vertex);
     Ok(Some(DenseMap {
         samples,

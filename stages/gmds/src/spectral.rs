@@ -215,18 +215,29 @@ pub fn spectral_polish(
 /// Places again the vertices of `image_vertex` not `fixed`, after the snap: C is fitted on
 /// every vertex (ZoomOut's step, as in [`spectral_polish`]'s vertex rounds), the fixed ones
 /// exact, and each free vertex walks downhill from its image to the place nearest Φ(v) C;
-/// `params.free_rounds` times. Returns every vertex's image as a vertex and as a surface
-/// point (the fixed ones at their vertex).
+/// `params.free_rounds` times. With `second_start` (another map's image of every vertex),
+/// the free vertices start from their images there instead.
+/// Returns every vertex's image as a vertex and as a surface point (the fixed ones at their
+/// vertex).
+// Every argument is a different piece of one map's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
 pub fn place_free_vertices(
     vectors: MatRef<'_, f64>,
     mass: &[f64],
     surface: &Surface,
     image_vertex: &[u32],
     fixed: &[bool],
+    second_start: Option<&[u32]>,
     params: &SpectralParams,
     par: Par,
 ) -> Result<(Vec<u32>, Vec<SurfacePoint>), GmdsError> {
     let (n, k) = (vectors.nrows(), vectors.ncols());
+    if second_start.is_some_and(|s| s.len() != n || s.iter().any(|&v| v as usize >= n)) {
+        return Err(GmdsError::BadInput(format!(
+            "a second start that is not an image of each of {n} vertices"
+        )));
+    }
     if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
         return Err(GmdsError::BadInput(format!(
             "{} image vertices, {} flags and {} masses for {n} vertices",
@@ -244,6 +255,11 @@ pub fn place_free_vertices(
     let mut images = image_vertex.to_vec();
     let mut targets = Mat::<f64>::zeros(n, k);
     let mut target = vec![0.0; k];
+    if let Some(second) = second_start {
+        for v in (0..n).filter(|&v| !fixed[v]) {
+            images[v] = second[v];
+        }
+    }
     for _ in 0..params.free_rounds.max(1) {
         let map = fit_on_vertices(vectors, mass, &rows, &images, par)?;
         matmul(

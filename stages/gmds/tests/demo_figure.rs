@@ -392,6 +392,7 @@ fn free_vertices_are_placed_again_from_the_exact_fixed_ones() {
         &s.surface,
         &damaged,
         &fixed,
+        None,
         &Default::default(),
         Par::Seq,
     )
@@ -418,6 +419,7 @@ fn free_vertices_are_placed_again_from_the_exact_fixed_ones() {
             &s.surface,
             &damaged,
             &fixed[..n - 1],
+            None,
             &Default::default(),
             Par::Seq,
         )
@@ -637,4 +639,60 @@ fn the_selection_doubles_only_when_no_dense_map_is_confirmed() {
     )
     .unwrap();
     assert!(empty.maps.is_empty() && empty.residuals.is_empty());
+}
+
+#[test]
+fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
+    let s = setup();
+    let n = s.positions.len();
+    // Fixed as before; each free vertex starts where it is, far from its mirror image, and
+    // the second start (another map) sends it right.
+    let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
+    let stranded: Vec<u32> = (0..n as u32)
+        .map(|v| {
+            if fixed[v as usize] {
+                s.mirror[v as usize]
+            } else {
+                v
+            }
+        })
+        .collect();
+    let place = |second: Option<&[u32]>| {
+        diffsym_gmds::place_free_vertices(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &stranded,
+            &fixed,
+            second,
+            &Default::default(),
+            Par::Seq,
+        )
+        .unwrap()
+        .0
+    };
+    let exact = |images: &[u32]| {
+        let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
+        free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
+    };
+    let own = exact(&place(None));
+    let second = exact(&place(Some(&s.mirror)));
+    eprintln!("free vertices exact: from their own starts {own:.3}, from the second {second:.3}");
+    // Measured: 0.356 from their own starts, 1.000 from the second.
+    assert!(own < 0.9, "{own}");
+    assert!(second > 0.99, "{second}");
+    // A second start of the wrong length is an error, not a panic.
+    assert!(
+        diffsym_gmds::place_free_vertices(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &stranded,
+            &fixed,
+            Some(&s.mirror[..n - 1]),
+            &Default::default(),
+            Par::Seq,
+        )
+        .is_err()
+    );
 }
