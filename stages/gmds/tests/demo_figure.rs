@@ -668,31 +668,17 @@ fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
             &Default::default(),
             Par::Seq,
         )
-        .unwrap()
-        .0
     };
     let exact = |images: &[u32]| {
         let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
         free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
     };
-    let own = exact(&place(None));
-    let second = exact(&place(Some(&s.mirror)));
+    let own = exact(&place(None).unwrap().0);
+    let second = exact(&place(Some(&s.mirror)).unwrap().0);
     eprintln!("free vertices exact: from their own starts {own:.3}, from the second {second:.3}");
     // Measured: 0.356 from their own starts, 1.000 from the second.
     assert!(own < 0.9, "{own}");
     assert!(second > 0.99, "{second}");
     // A second start of the wrong length is an error, not a panic.
-    assert!(
-        diffsym_gmds::place_free_vertices(
-            s.eigenvectors.as_ref(),
-            &s.mass,
-            &s.surface,
-            &stranded,
-            &fixed,
-            Some(&s.mirror[..n - 1]),
-            &Default::default(),
-            Par::Seq,
-        )
-        .is_err()
-    );
+    assert!(place(Some(&s.mirror[..n - 1])).is_err());
 }
