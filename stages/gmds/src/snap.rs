@@ -1211,4 +1211,88 @@ mod tests {
     fn a_triangulation_without_a_reflection_has_none_to_find() {
         assert!(triangulation_reflection(&scrambled_grid(false, 0..0)).is_none());
     }
+
+    /// Vertex positions of [`scrambled_grid`]: grid vertices at their (column, row), each
+    /// seam centre at its cell's centre.
+    fn scrambled_grid_positions(seam: std::ops::Range<u32>) -> Vec<[f64; 3]> {
+        let mut positions: Vec<[f64; 3]> = (0..SIDE * SIDE)
+            .map(|v| [(v % SIDE) as f64, (v / SIDE) as f64, 0.0])
+            .collect();
+        for j in seam {
+            for i in 0..(SIDE - 1) / 2 {
+                positions.push([i as f64 + 0.5, j as f64 + 0.5, 0.0]);
+            }
+        }
+        positions
+    }
+
+    #[test]
+    fn the_triangulation_map_places_its_unreached_vertices_whatever_the_second_start() {
+        // The seam's band is not reached: its vertices are placed by a functional map, from
+        // the nearest reached images and from a second start (a wrong map, the identity, or
+        // the right one), and the placement with the lower functional residual is kept. On
+        // this flat grid every start ends exact (measured: 107 free vertices, all exact,
+        // residual 0.0006 each), so a wrong second start must not cost any of them.
+        let seam = 12..15;
+        let surface = scrambled_grid(true, seam.clone());
+        let positions = scrambled_grid_positions(seam);
+        let n = positions.len();
+        let operators = diffsym_laplacian::assemble(&positions, surface.triangles()).unwrap();
+        let basis = diffsym_eigensolver::solve(
+            &operators,
+            &diffsym_eigensolver::EigenParams {
+                count: 30,
+                ..Default::default()
+            },
+            faer::Par::Seq,
+        )
+        .unwrap();
+        let embedding =
+            diffsym_distance::DiffusionEmbedding::new(&basis, &Default::default()).unwrap();
+        let sources: Vec<u32> = (0..n as u32).step_by(7).collect();
+        let dense = |second: Option<&[u32]>| {
+            crate::triangulation_dense_map(
+                &embedding,
+                basis.vectors.as_ref(),
+                &operators.mass,
+                &surface,
+                &sources,
+                second,
+                faer::Par::Seq,
+            )
+            .unwrap()
+            .expect("the reflection off the seam")
+        };
+        let found = triangulation_reflection(&surface).unwrap();
+        let truth = reflection();
+        let free: Vec<usize> = (0..truth.len()).filter(|&v| !found.snapped[v]).collect();
+        let exact = |map: &crate::DenseMap| {
+            free.iter()
+                .filter(|&&v| map.image_vertex[v] == truth[v])
+                .count() as f64
+                / free.len() as f64
+        };
+        let identity: Vec<u32> = (0..n as u32).collect();
+        let mut mirror = identity.clone();
+        mirror[..truth.len()].copy_from_slice(&truth);
+        let own = dense(None);
+        let from_identity = dense(Some(&identity));
+        let from_mirror = dense(Some(&mirror));
+        eprintln!(
+            "{} free grid vertices exact: own {:.3} (residual {:.4}), second start the \
+             identity {:.3} ({:.4}), the mirror {:.3} ({:.4})",
+            free.len(),
+            exact(&own),
+            own.functional_residual,
+            exact(&from_identity),
+            from_identity.functional_residual,
+            exact(&from_mirror),
+            from_mirror.functional_residual
+        );
+        assert!(free.len() > 50, "{} free", free.len());
+        for map in [&own, &from_identity, &from_mirror] {
+            assert!(exact(map) > 0.99, "{}", exact(map));
+            assert!(map.functional_residual <= own.functional_residual);
+        }
+    }
 }
