@@ -1017,17 +1017,22 @@ fn extend_and_polish(
     let snapped = snap.fraction();
     // The snapped vertices are exact: a functional map fitted with them places the others
     // better than the polish, which had only the metric map, could.
+    // The free vertices start from their polished images and, again, from the image of the
+    // nearest snapped vertex; the placement nearer an isometry is kept (measured on the glued
+    // kids: kid04 0.0236 -> 0.0033, kid09 0.0275 -> 0.0040, kid07 0.0163 -> 0.0034, where the
+    // polished images by the glued contact lay in the wrong place).
     let (image_vertex, vertices) = if snapped > 0.0 {
-        place_free_vertices(
+        let nearest = nearest_fixed_images(surface, &snap.image_vertex, &snap.snapped);
+        let (image_vertex, vertices, _) = place_nearer_isometry(
             eigenvectors,
             mass,
             surface,
             &snap.image_vertex,
             &snap.snapped,
-            None,
-            &SpectralParams::default(),
+            Some(&nearest),
             par,
-        )?
+        )?;
+        (image_vertex, vertices)
     } else {
         (snap.image_vertex, polished.vertices)
     };
@@ -1050,6 +1055,77 @@ fn extend_and_polish(
         snap_seconds,
         functional_residual,
     })
+}
+
+/// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
+/// from their own images and, with `second_start`, again from there; the placement with the
+/// lower functional residual (over every vertex) is kept and returned with that residual.
+fn place_nearer_isometry(
+    eigenvectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    image_vertex: &[u32],
+    fixed: &[bool],
+    second_start: Option<&[u32]>,
+    par: Par,
+) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+    let place = |second: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+        let (image_vertex, vertices) = place_free_vertices(
+            eigenvectors,
+            mass,
+            surface,
+            image_vertex,
+            fixed,
+            second,
+            &SpectralParams::default(),
+            par,
+        )?;
+        let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+        let residual = diffsym_search::spectral::functional_residual(
+            eigenvectors,
+            &every,
+            &image_vertex,
+            mass,
+            diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+        )
+        .map_err(|e| GmdsError::BadInput(e.to_string()))?;
+        Ok((image_vertex, vertices, residual))
+    };
+    let own = place(None)?;
+    let Some(second) = second_start else {
+        return Ok(own);
+    };
+    let other = place(Some(second))?;
+    tracing::debug!(
+        own = own.2,
+        second = other.2,
+        "functional residuals of the free vertices placed from each start"
+    );
+    Ok(if other.2 < own.2 { other } else { own })
+}
+
+/// Every vertex's image where `fixed`, and elsewhere the image of the nearest fixed vertex
+/// along the edges (breadth first); a vertex no fixed one reaches keeps its own image.
+fn nearest_fixed_images(surface: &Surface, image_vertex: &[u32], fixed: &[bool]) -> Vec<u32> {
+    let n = image_vertex.len();
+    let mut nearest: Vec<Option<u32>> = (0..n)
+        .map(|v| fixed[v].then_some(image_vertex[v]))
+        .collect();
+    let mut queue: std::collections::VecDeque<u32> =
+        (0..n as u32).filter(|&v| fixed[v as usize]).collect();
+    while let Some(v) = queue.pop_front() {
+        for w in surface.neighbours(v) {
+            if nearest[w as usize].is_none() {
+                nearest[w as usize] = nearest[v as usize];
+                queue.push_back(w);
+            }
+        }
+    }
+    nearest
+        .iter()
+        .zip(image_vertex)
+        .map(|(nearest, &own)| nearest.unwrap_or(own))
+        .collect()
 }
 
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
@@ -1080,41 +1156,15 @@ pub fn triangulation_dense_map(
     let Some(found) = triangulation_reflection(surface) else {
         return Ok(None);
     };
-    let place = |second: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
-        let (image_vertex, vertices) = place_free_vertices(
-            eigenvectors,
-            mass,
-            surface,
-            &found.image_vertex,
-            &found.snapped,
-            second,
-            &SpectralParams::default(),
-            par,
-        )?;
-        let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
-        let residual = diffsym_search::spectral::functional_residual(
-            eigenvectors,
-            &every,
-            &image_vertex,
-            mass,
-            diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
-        )
-        .map_err(|e| GmdsError::BadInput(e.to_string()))?;
-        Ok((image_vertex, vertices, residual))
-    };
-    let mut placed = place(None)?;
-    if second_start.is_some() {
-        let other = place(second_start)?;
-        tracing::debug!(
-            own = placed.2,
-            second = other.2,
-            "functional residuals of the free vertices placed from each start"
-        );
-        if other.2 < placed.2 {
-            placed = other;
-        }
-    }
-    let (image_vertex, vertices, functional_residual) = placed;
+    let (image_vertex, vertices, functional_residual) = place_nearer_isometry(
+        eigenvectors,
+        mass,
+        surface,
+        &found.image_vertex,
+        &found.snapped,
+        second_start,
+        par,
+    )?;
     let snap_seconds = clock.elapsed().as_secs_f64();
     let images: Vec<SurfacePoint> = sources
         .iter()
