@@ -1108,23 +1108,13 @@ fn place_nearer_isometry(
 /// along the edges (breadth first); a vertex no fixed one reaches keeps its own image.
 fn nearest_fixed_images(surface: &Surface, image_vertex: &[u32], fixed: &[bool]) -> Vec<u32> {
     let n = image_vertex.len();
-    let mut nearest: Vec<Option<u32>> = (0..n)
-        .map(|v| fixed[v].then_some(image_vertex[v]))
-        .collect();
-    let mut queue: std::collections::VecDeque<u32> =
-        (0..n as u32).filter(|&v| fixed[v as usize]).collect();
-    while let Some(v) = queue.pop_front() {
-        for w in surface.neighbours(v) {
-            if nearest[w as usize].is_none() {
-                nearest[w as usize] = nearest[v as usize];
-                queue.push_back(w);
-            }
-        }
-    }
-    nearest
+    let fixed_vertices: Vec<u32> = (0..n as u32).filter(|&v| fixed[v as usize]).collect();
+    spectral::owners(surface, &fixed_vertices, n)
         .iter()
         .zip(image_vertex)
-        .map(|(nearest, &own)| nearest.unwrap_or(own))
+        .map(|(owner, &own)| {
+            owner.map_or(own, |i| image_vertex[fixed_vertices[i as usize] as usize])
+        })
         .collect()
 }
 
