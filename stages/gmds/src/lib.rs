@@ -26,7 +26,9 @@ pub mod spectral;
 pub use choice::{Chosen, MeshData, Selection, choose_dense_maps};
 pub use geodesic::{GeodesicSamples, refine_geodesic};
 pub use snap::{Snapped, snap_to_triangulation, triangulation_reflection};
-pub use spectral::{SpectralMap, SpectralParams, place_free_vertices, spectral_polish};
+pub use spectral::{
+    SpectralMap, SpectralParams, functional_start, place_free_vertices, spectral_polish,
+};
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
@@ -1027,6 +1029,7 @@ fn extend_and_polish(
             eigenvectors,
             mass,
             surface,
+            sources,
             &snap.image_vertex,
             &snap.snapped,
             Some(&nearest),
@@ -1057,26 +1060,38 @@ fn extend_and_polish(
     })
 }
 
+/// Eigenfunctions on which [`spectral::functional_start`] fits C. Measured on the 15
+/// SHREC'16 kids and centaur2's glued copy (`diffsym run` + `diffsym eval`): 15 took kid13
+/// 0.0139 -> 0.0047, kid08 0.0032 -> 0.0021 and the glued centaur2 0.107 -> 0.012, with kid12
+/// 0.0046 -> 0.0077; 10 left kid12 at 0.015 and kid04 at 0.0043; 20 left centaur2 at 0.068.
+const FUNCTIONAL_START_EIGENFUNCTIONS: usize = 15;
+
 /// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
-/// from their own images and, with `second_start`, again from there; the placement with the
-/// lower functional residual (over every vertex) is kept and returned with that residual.
+/// from their own images, from `second_start` where given, and from a
+/// [`spectral::functional_start`] (its candidates the samples `sources`); the placement with
+/// the lowest functional residual (over every vertex) is kept and returned with that
+/// residual.
+// Every argument is a different piece of one map's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
 fn place_nearer_isometry(
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
     surface: &Surface,
+    sources: &[u32],
     image_vertex: &[u32],
     fixed: &[bool],
     second_start: Option<&[u32]>,
     par: Par,
 ) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
-    let place = |second: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+    let place = |start: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
         let (image_vertex, vertices) = place_free_vertices(
             eigenvectors,
             mass,
             surface,
             image_vertex,
             fixed,
-            second,
+            start,
             &SpectralParams::default(),
             par,
         )?;
@@ -1091,17 +1106,31 @@ fn place_nearer_isometry(
         .map_err(|e| GmdsError::BadInput(e.to_string()))?;
         Ok((image_vertex, vertices, residual))
     };
-    let own = place(None)?;
-    let Some(second) = second_start else {
-        return Ok(own);
-    };
-    let other = place(Some(second))?;
+    let functional = spectral::functional_start(
+        eigenvectors,
+        mass,
+        surface,
+        sources,
+        image_vertex,
+        fixed,
+        FUNCTIONAL_START_EIGENFUNCTIONS,
+        par,
+    )?;
+    let mut best = place(None)?;
+    let mut residuals = vec![best.2];
+    for start in second_start.into_iter().chain([functional.as_slice()]) {
+        let placed = place(Some(start))?;
+        residuals.push(placed.2);
+        if placed.2 < best.2 {
+            best = placed;
+        }
+    }
     tracing::debug!(
-        own = own.2,
-        second = other.2,
-        "functional residuals of the free vertices placed from each start"
+        ?residuals,
+        kept = best.2,
+        "functional residuals of the free vertices placed from each start (own, second, functional)"
     );
-    Ok(if other.2 < own.2 { other } else { own })
+    Ok(best)
 }
 
 /// Every vertex's image where `fixed`, and elsewhere the image of the nearest fixed vertex
@@ -1150,6 +1179,7 @@ pub fn triangulation_dense_map(
         eigenvectors,
         mass,
         surface,
+        sources,
         &found.image_vertex,
         &found.snapped,
         second_start,

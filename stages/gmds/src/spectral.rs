@@ -298,9 +298,8 @@ fn load_row(target: &mut [f64], rows: &Mat<f64>, v: usize) {
     }
 }
 
-/// C (size × size) minimising ‖Φ_S C − Φ_{f(S)}‖ over the samples, by the normal equations
-/// (the sampled eigenfunctions are close to orthogonal, so they are well conditioned), then
-/// projected onto the orthogonal matrices.
+/// C (size × size) minimising ‖Φ_S C − Φ_{f(S)}‖ over the samples, projected onto the
+/// orthogonal matrices ([`orthogonal_least_squares`]).
 fn fit(
     source_rows: MatRef<'_, f64>,
     rows: &Rows,
@@ -308,9 +307,21 @@ fn fit(
     size: usize,
     par: Par,
 ) -> Result<Mat<f64>, GmdsError> {
-    let m = source_rows.nrows();
-    let left = source_rows.subcols(0, size);
-    let right = Mat::from_fn(m, size, |i, c| rows.row(images[i], size)[c]);
+    let right = Mat::from_fn(source_rows.nrows(), size, |i, c| {
+        rows.row(images[i], size)[c]
+    });
+    orthogonal_least_squares(source_rows.subcols(0, size), right.as_ref(), par)
+}
+
+/// The orthogonal C nearest the least-squares solution of `left` C ≈ `right`, by the normal
+/// equations (the sampled eigenfunctions are close to orthogonal, so they are well
+/// conditioned).
+fn orthogonal_least_squares(
+    left: MatRef<'_, f64>,
+    right: MatRef<'_, f64>,
+    par: Par,
+) -> Result<Mat<f64>, GmdsError> {
+    let size = left.ncols();
     let mut gram = Mat::<f64>::zeros(size, size);
     matmul(
         gram.as_mut(),
@@ -325,12 +336,12 @@ fn fit(
     for i in 0..size {
         gram[(i, i)] += 1e-10 * scale.max(f64::MIN_POSITIVE);
     }
-    let mut rhs = Mat::<f64>::zeros(size, size);
+    let mut rhs = Mat::<f64>::zeros(size, right.ncols());
     matmul(
         rhs.as_mut(),
         Accum::Replace,
         left.transpose(),
-        right.as_ref(),
+        right,
         1.0,
         par,
     );
@@ -570,4 +581,77 @@ fn on_triangle(weights: [f64; 3]) -> [f64; 3] {
     } else {
         [1.0, 0.0, 0.0]
     }
+}
+
+/// A start for the vertices of `image_vertex` not `fixed`: C fitted (under the mass matrix)
+/// on the fixed vertices alone and on only the first `size` eigenfunctions, then each free
+/// vertex sent to the place nearest Φ(v) C, found from the nearest of the samples `sources`
+/// and walked downhill over the mesh from there; the fixed vertices keep their images.
+/// Why: a map wrong on a whole region stays wrong when its free vertices walk from their
+/// own images (centaur2's glued copy: every candidate keeps the human upper body in place
+/// while the horse body, snapped, is reflected); the lowest eigenfunctions reach over the
+/// whole shape, so a C fitted on them where the map is exact carries its symmetry into the
+/// region it missed.
+// Every argument is a different piece of one map's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
+pub fn functional_start(
+    vectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    sources: &[u32],
+    image_vertex: &[u32],
+    fixed: &[bool],
+    size: usize,
+    par: Par,
+) -> Result<Vec<u32>, GmdsError> {
+    let (n, k) = (vectors.nrows(), vectors.ncols());
+    if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
+        return Err(GmdsError::BadInput(format!(
+            "{} image vertices, {} flags and {} masses for {n} vertices",
+            image_vertex.len(),
+            fixed.len(),
+            mass.len()
+        )));
+    }
+    if let Some(&v) = sources
+        .iter()
+        .chain(image_vertex)
+        .find(|&&v| v as usize >= n)
+    {
+        return Err(GmdsError::BadInput(format!(
+            "vertex {v} outside the mesh of {n} vertices"
+        )));
+    }
+    let size = size.min(k);
+    let fixed_vertices: Vec<usize> = (0..n).filter(|&v| fixed[v]).collect();
+    let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
+    let mut images = image_vertex.to_vec();
+    if size == 0 || fixed_vertices.len() < size || free.is_empty() || sources.is_empty() {
+        return Ok(images);
+    }
+    let rows = Rows::new(vectors);
+    let weighted = |v: usize, row: &[f64], c: usize| mass[v].sqrt() * row[c];
+    let left = Mat::from_fn(fixed_vertices.len(), size, |i, c| {
+        let v = fixed_vertices[i];
+        weighted(v, rows.row(v as u32, size), c)
+    });
+    let right = Mat::from_fn(fixed_vertices.len(), size, |i, c| {
+        let v = fixed_vertices[i];
+        weighted(v, rows.row(image_vertex[v], size), c)
+    });
+    let map = orthogonal_least_squares(left.as_ref(), right.as_ref(), par)?;
+    let source_rows = Mat::from_fn(sources.len(), size, |i, c| rows.row(sources[i], size)[c]);
+    let mut target = vec![0.0; size];
+    // In blocks, so the products with the samples stay small on large meshes.
+    for block in free.chunks(1024) {
+        let block_rows = Mat::from_fn(block.len(), size, |i, c| rows.row(block[i] as u32, size)[c]);
+        let targets = product(block_rows.as_ref(), map.as_ref(), size, par);
+        let nearest = nearest_rows(targets.as_ref(), source_rows.as_ref(), size, par);
+        for (i, &v) in block.iter().enumerate() {
+            load_row(&mut target, &targets, i);
+            images[v] = descend(&rows, surface, &target, sources[nearest[i]]).0;
+        }
+    }
+    Ok(images)
 }

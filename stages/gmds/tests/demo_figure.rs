@@ -682,3 +682,97 @@ fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
     // A second start of the wrong length is an error, not a panic.
     assert!(place(Some(&s.mirror[..n - 1])).is_err());
 }
+
+#[test]
+fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
+    let s = setup();
+    let n = s.positions.len();
+    let distance = |a: usize, b: usize| {
+        let (p, q) = (s.positions[a], s.positions[b]);
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
+    // A whole region (the quarter of the figure nearest the vertex farthest from its mirror
+    // image) left on itself, as a glued contact leaves a limb: a map wrong there by a
+    // reflection, exact everywhere else.
+    let far = (0..n)
+        .max_by(|&a, &b| {
+            distance(a, s.mirror[a] as usize).total_cmp(&distance(b, s.mirror[b] as usize))
+        })
+        .unwrap();
+    let mut by_distance: Vec<usize> = (0..n).collect();
+    by_distance.sort_by(|&a, &b| distance(a, far).total_cmp(&distance(b, far)));
+    let mut fixed = vec![true; n];
+    for &v in &by_distance[..n / 4] {
+        fixed[v] = false;
+    }
+    let stranded: Vec<u32> = (0..n as u32)
+        .map(|v| {
+            if fixed[v as usize] {
+                s.mirror[v as usize]
+            } else {
+                v
+            }
+        })
+        .collect();
+    let exact = |images: &[u32]| {
+        let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
+        free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
+    };
+    let place = |start: Option<&[u32]>| {
+        diffsym_gmds::place_free_vertices(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &stranded,
+            &fixed,
+            start,
+            &Default::default(),
+            Par::Seq,
+        )
+        .unwrap()
+        .0
+    };
+    let start = |size: usize| {
+        diffsym_gmds::functional_start(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &s.sources,
+            &stranded,
+            &fixed,
+            size,
+            Par::Seq,
+        )
+    };
+    let functional = start(15).unwrap();
+    let own = exact(&place(None));
+    let started = exact(&functional);
+    let placed = exact(&place(Some(&functional)));
+    eprintln!(
+        "region vertices exact: from their own images {own:.3}; the functional start {started:.3}, placed from it {placed:.3}"
+    );
+    assert!(own < 0.5, "{own}");
+    assert!(placed > 0.95, "{placed}");
+    // The fixed vertices keep their images.
+    assert!(
+        (0..n)
+            .filter(|&v| fixed[v])
+            .all(|v| functional[v] == stranded[v])
+    );
+    // Images outside the mesh are an error, not a panic.
+    let mut outside = stranded.clone();
+    outside[0] = n as u32;
+    assert!(
+        diffsym_gmds::functional_start(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            &s.sources,
+            &outside,
+            &fixed,
+            15,
+            Par::Seq,
+        )
+        .is_err()
+    );
+}
