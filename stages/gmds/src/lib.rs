@@ -1019,12 +1019,13 @@ fn extend_and_polish(
     let snapped = snap.fraction();
     // The snapped vertices are exact: a functional map fitted with them places the others
     // better than the polish, which had only the metric map, could.
-    // The free vertices start from their polished images and, again, from the image of the
-    // nearest snapped vertex; the placement nearer an isometry is kept (measured on the glued
-    // kids: kid04 0.0236 -> 0.0033, kid09 0.0275 -> 0.0040, kid07 0.0163 -> 0.0034, where the
-    // polished images by the glued contact lay in the wrong place).
+    // The free vertices start from their polished images and, again, from a functional map
+    // fitted on the snapped ones alone; the placement nearer an isometry is kept (measured on
+    // the glued kids: kid04 0.0236 -> 0.0032, kid09 0.0275 -> 0.0040, kid07 0.0163 -> 0.0030,
+    // kid13 0.0139 -> 0.0047, where the polished images by a contact lay in the wrong place).
+    // That start also does what starting from the nearest snapped vertex's image did, which
+    // it replaced (the same d_C on all 15 kids with or without it).
     let (image_vertex, vertices) = if snapped > 0.0 {
-        let nearest = nearest_fixed_images(surface, &snap.image_vertex, &snap.snapped);
         let (image_vertex, vertices, _) = place_nearer_isometry(
             eigenvectors,
             mass,
@@ -1032,7 +1033,7 @@ fn extend_and_polish(
             sources,
             &snap.image_vertex,
             &snap.snapped,
-            Some(&nearest),
+            None,
             par,
         )?;
         (image_vertex, vertices)
@@ -1131,20 +1132,6 @@ fn place_nearer_isometry(
         "functional residuals of the free vertices placed from each start (own, second, functional)"
     );
     Ok(best)
-}
-
-/// Every vertex's image where `fixed`, and elsewhere the image of the nearest fixed vertex
-/// along the edges (breadth first); a vertex no fixed one reaches keeps its own image.
-fn nearest_fixed_images(surface: &Surface, image_vertex: &[u32], fixed: &[bool]) -> Vec<u32> {
-    let n = image_vertex.len();
-    let fixed_vertices: Vec<u32> = (0..n as u32).filter(|&v| fixed[v as usize]).collect();
-    spectral::owners(surface, &fixed_vertices, n)
-        .iter()
-        .zip(image_vertex)
-        .map(|(owner, &own)| {
-            owner.map_or(own, |i| image_vertex[fixed_vertices[i as usize] as usize])
-        })
-        .collect()
 }
 
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or

@@ -477,7 +477,7 @@ fn descend(rows: &Rows, surface: &Surface, target: &[f64], start: u32) -> (u32, 
 
 /// For each vertex, the sample it is nearest to along the mesh's edges (breadth first from
 /// all samples at once); `None` for vertices no sample reaches.
-pub(crate) fn owners(surface: &Surface, sources: &[u32], n: usize) -> Vec<Option<u32>> {
+fn owners(surface: &Surface, sources: &[u32], n: usize) -> Vec<Option<u32>> {
     let mut owner = vec![None; n];
     let mut queue = std::collections::VecDeque::with_capacity(n);
     for (i, &s) in sources.iter().enumerate() {
