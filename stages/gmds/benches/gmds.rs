@@ -1,6 +1,7 @@
 //! GMDS on `tosca/david1.off` (52,565 vertices) at N = 500, 1,000 and 2,000 samples, from the
 //! coarse reflection the search finds, and the extension of the refined map to every vertex.
-//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices. N = 2,000
+//! The targets: ≤ 2 s at N = 2,000, ≤ 5 s for the dense map of all vertices (each piece
+//! of it timed alone, then all of it from the coarse map). N = 2,000
 //! is also timed with the matrix products on two threads, and the search for the
 //! triangulation's own reflection without a metric map.
 //! `cargo bench -p diffsym-gmds --bench gmds`.
@@ -8,8 +9,9 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use diffsym_gmds::{
-    GmdsParams, SpectralParams, Surface, extend_to_vertices, nearest_vertex, place_free_vertices,
-    refine, snap_to_triangulation, spectral_polish, triangulation_reflection,
+    FUNCTIONAL_START_EIGENFUNCTIONS, GmdsParams, SpectralParams, Surface, dense_map,
+    extend_to_vertices, functional_start, nearest_vertex, place_free_vertices, refine,
+    snap_to_triangulation, spectral_polish, triangulation_reflection,
 };
 use diffsym_sampler::SamplingParams;
 use diffsym_search::coarse::{CoarseParams, coarse_symmetries};
@@ -128,6 +130,40 @@ fn gmds(c: &mut Criterion) {
                         &snapped.snapped,
                         None,
                         &SpectralParams::default(),
+                        Par::Seq,
+                    )
+                    .unwrap()
+                })
+            });
+            group.bench_function("functional start after the snap, N=1000", |b| {
+                b.iter(|| {
+                    functional_start(
+                        basis.vectors.as_ref(),
+                        &operators.mass,
+                        &surface,
+                        &sources,
+                        &snapped.image_vertex,
+                        &snapped.snapped,
+                        FUNCTIONAL_START_EIGENFUNCTIONS,
+                        Par::Seq,
+                    )
+                    .unwrap()
+                })
+            });
+            // All of it: GMDS on the samples, the extension, the polish, the snap and the
+            // free vertices placed from each start.
+            group.bench_function("dense map of every vertex, N=1000", |b| {
+                b.iter(|| {
+                    dense_map(
+                        &embedding,
+                        None,
+                        basis.vectors.as_ref(),
+                        &operators.mass,
+                        &mesh.positions,
+                        &surface,
+                        &sources,
+                        &initial,
+                        &gmds,
                         Par::Seq,
                     )
                     .unwrap()

@@ -1065,7 +1065,7 @@ fn extend_and_polish(
 /// SHREC'16 kids and centaur2's glued copy (`diffsym run` + `diffsym eval`): 15 took kid13
 /// 0.0139 -> 0.0047, kid08 0.0032 -> 0.0021 and the glued centaur2 0.107 -> 0.012, with kid12
 /// 0.0046 -> 0.0077; 10 left kid12 at 0.015 and kid04 at 0.0043; 20 left centaur2 at 0.068.
-const FUNCTIONAL_START_EIGENFUNCTIONS: usize = 15;
+pub const FUNCTIONAL_START_EIGENFUNCTIONS: usize = 15;
 
 /// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
 /// from their own images, from `second_start` where given, and from a
@@ -1138,9 +1138,10 @@ fn place_nearer_isometry(
 /// `None` where the triangulation has none: the vertices it reaches keep their
 /// combinatorial images, every other one is placed by a functional map fitted on them
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
-/// starting from the nearest reached vertex's image, and with `second_start` (another map's
-/// image of every vertex) also from there: the placement nearer a functional isometry (lower
-/// functional residual) is kept. Why both: on david1's glued copy the triangulation reaches
+/// starting from the nearest reached vertex's image, with `second_start` (another map's
+/// image of every vertex) also from there, and from a functional start (as in
+/// [`place_nearer_isometry`]): the placement nearest a functional isometry (lowest
+/// functional residual) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
 /// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all
 /// the wrong swap, the metric start is the one further from an isometry (residual 0.65

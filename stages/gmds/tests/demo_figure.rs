@@ -744,7 +744,7 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
             Par::Seq,
         )
     };
-    let functional = start(15).unwrap();
+    let functional = start(diffsym_gmds::FUNCTIONAL_START_EIGENFUNCTIONS).unwrap();
     let own = exact(&place(None));
     let started = exact(&functional);
     let placed = exact(&place(Some(&functional)));
