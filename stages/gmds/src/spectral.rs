@@ -238,19 +238,7 @@ pub fn place_free_vertices(
             "a second start that is not an image of each of {n} vertices"
         )));
     }
-    if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
-        return Err(GmdsError::BadInput(format!(
-            "{} image vertices, {} flags and {} masses for {n} vertices",
-            image_vertex.len(),
-            fixed.len(),
-            mass.len()
-        )));
-    }
-    if let Some(&v) = image_vertex.iter().find(|&&v| v as usize >= n) {
-        return Err(GmdsError::BadInput(format!(
-            "vertex {v} outside the mesh of {n} vertices"
-        )));
-    }
+    check_partial_map(n, mass, image_vertex, fixed, &[])?;
     let rows = Rows::new(vectors);
     let mut images = image_vertex.to_vec();
     let mut targets = Mat::<f64>::zeros(n, k);
@@ -289,6 +277,35 @@ pub fn place_free_vertices(
         })?);
     }
     Ok((images, points))
+}
+
+/// Checks a map of `n` vertices that is fixed in part: one image, flag and mass per vertex,
+/// and every image (and every vertex of `others`) inside the mesh.
+fn check_partial_map(
+    n: usize,
+    mass: &[f64],
+    image_vertex: &[u32],
+    fixed: &[bool],
+    others: &[u32],
+) -> Result<(), GmdsError> {
+    if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
+        return Err(GmdsError::BadInput(format!(
+            "{} image vertices, {} flags and {} masses for {n} vertices",
+            image_vertex.len(),
+            fixed.len(),
+            mass.len()
+        )));
+    }
+    if let Some(&v) = image_vertex
+        .iter()
+        .chain(others)
+        .find(|&&v| v as usize >= n)
+    {
+        return Err(GmdsError::BadInput(format!(
+            "vertex {v} outside the mesh of {n} vertices"
+        )));
+    }
+    Ok(())
 }
 
 /// Copies row `v` of `rows` into `target`.
@@ -606,23 +623,7 @@ pub fn functional_start(
     par: Par,
 ) -> Result<Vec<u32>, GmdsError> {
     let (n, k) = (vectors.nrows(), vectors.ncols());
-    if image_vertex.len() != n || fixed.len() != n || mass.len() != n {
-        return Err(GmdsError::BadInput(format!(
-            "{} image vertices, {} flags and {} masses for {n} vertices",
-            image_vertex.len(),
-            fixed.len(),
-            mass.len()
-        )));
-    }
-    if let Some(&v) = sources
-        .iter()
-        .chain(image_vertex)
-        .find(|&&v| v as usize >= n)
-    {
-        return Err(GmdsError::BadInput(format!(
-            "vertex {v} outside the mesh of {n} vertices"
-        )));
-    }
+    check_partial_map(n, mass, image_vertex, fixed, sources)?;
     let size = size.min(k);
     let fixed_vertices: Vec<usize> = (0..n).filter(|&v| fixed[v]).collect();
     let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();

@@ -641,6 +641,19 @@ fn the_selection_doubles_only_when_no_dense_map_is_confirmed() {
     assert!(empty.maps.is_empty() && empty.residuals.is_empty());
 }
 
+/// The mirror image of every `fixed` vertex, and every other vertex on itself.
+fn stranded(s: &Setup, fixed: &[bool]) -> Vec<u32> {
+    (0..s.positions.len())
+        .map(|v| if fixed[v] { s.mirror[v] } else { v as u32 })
+        .collect()
+}
+
+/// The fraction of the vertices not `fixed` whose image is their mirror image.
+fn exact_free(s: &Setup, fixed: &[bool], images: &[u32]) -> f64 {
+    let free: Vec<usize> = (0..s.positions.len()).filter(|&v| !fixed[v]).collect();
+    free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
+}
+
 #[test]
 fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
     let s = setup();
@@ -648,15 +661,7 @@ fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
     // Fixed as before; each free vertex starts where it is, far from its mirror image, and
     // the second start (another map) sends it right.
     let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
-    let stranded: Vec<u32> = (0..n as u32)
-        .map(|v| {
-            if fixed[v as usize] {
-                s.mirror[v as usize]
-            } else {
-                v
-            }
-        })
-        .collect();
+    let stranded = stranded(&s, &fixed);
     let place = |second: Option<&[u32]>| {
         diffsym_gmds::place_free_vertices(
             s.eigenvectors.as_ref(),
@@ -669,10 +674,7 @@ fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
             Par::Seq,
         )
     };
-    let exact = |images: &[u32]| {
-        let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
-        free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
-    };
+    let exact = |images: &[u32]| exact_free(&s, &fixed, images);
     let own = exact(&place(None).unwrap().0);
     let second = exact(&place(Some(&s.mirror)).unwrap().0);
     eprintln!("free vertices exact: from their own starts {own:.3}, from the second {second:.3}");
@@ -705,19 +707,8 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
     for &v in &by_distance[..n / 4] {
         fixed[v] = false;
     }
-    let stranded: Vec<u32> = (0..n as u32)
-        .map(|v| {
-            if fixed[v as usize] {
-                s.mirror[v as usize]
-            } else {
-                v
-            }
-        })
-        .collect();
-    let exact = |images: &[u32]| {
-        let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
-        free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
-    };
+    let stranded = stranded(&s, &fixed);
+    let exact = |images: &[u32]| exact_free(&s, &fixed, images);
     let place = |start: Option<&[u32]>| {
         diffsym_gmds::place_free_vertices(
             s.eigenvectors.as_ref(),
