@@ -648,6 +648,25 @@ fn stranded(s: &Setup, fixed: &[bool]) -> Vec<u32> {
         .collect()
 }
 
+/// [`diffsym_gmds::place_free_vertices`] on the figure with the default parameters.
+fn place_free(
+    s: &Setup,
+    images: &[u32],
+    fixed: &[bool],
+    start: Option<&[u32]>,
+) -> Result<(Vec<u32>, Vec<SurfacePoint>), diffsym_gmds::GmdsError> {
+    diffsym_gmds::place_free_vertices(
+        s.eigenvectors.as_ref(),
+        &s.mass,
+        &s.surface,
+        images,
+        fixed,
+        start,
+        &Default::default(),
+        Par::Seq,
+    )
+}
+
 /// The fraction of the vertices not `fixed` whose image is their mirror image.
 fn exact_free(s: &Setup, fixed: &[bool], images: &[u32]) -> f64 {
     let free: Vec<usize> = (0..s.positions.len()).filter(|&v| !fixed[v]).collect();
@@ -662,18 +681,7 @@ fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
     // the second start (another map) sends it right.
     let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
     let stranded = stranded(&s, &fixed);
-    let place = |second: Option<&[u32]>| {
-        diffsym_gmds::place_free_vertices(
-            s.eigenvectors.as_ref(),
-            &s.mass,
-            &s.surface,
-            &stranded,
-            &fixed,
-            second,
-            &Default::default(),
-            Par::Seq,
-        )
-    };
+    let place = |second: Option<&[u32]>| place_free(&s, &stranded, &fixed, second);
     let exact = |images: &[u32]| exact_free(&s, &fixed, images);
     let own = exact(&place(None).unwrap().0);
     let second = exact(&place(Some(&s.mirror)).unwrap().0);
@@ -709,20 +717,7 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
     }
     let stranded = stranded(&s, &fixed);
     let exact = |images: &[u32]| exact_free(&s, &fixed, images);
-    let place = |start: Option<&[u32]>| {
-        diffsym_gmds::place_free_vertices(
-            s.eigenvectors.as_ref(),
-            &s.mass,
-            &s.surface,
-            &stranded,
-            &fixed,
-            start,
-            &Default::default(),
-            Par::Seq,
-        )
-        .unwrap()
-        .0
-    };
+    let place = |start: Option<&[u32]>| place_free(&s, &stranded, &fixed, start).unwrap().0;
     let start = |size: usize| {
         diffsym_gmds::functional_start(
             s.eigenvectors.as_ref(),
