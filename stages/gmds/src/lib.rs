@@ -1119,7 +1119,8 @@ fn place_nearer_isometry(
     )?;
     let mut best = place(None)?;
     let mut residuals = vec![best.2];
-    for start in second_start.into_iter().chain([functional.as_slice()]) {
+    // Without a functional start (nothing to fit) its placement would be the own one again.
+    for start in second_start.into_iter().chain(functional.as_deref()) {
         let placed = place(Some(start))?;
         residuals.push(placed.2);
         if placed.2 < best.2 {

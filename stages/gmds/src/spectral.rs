@@ -604,6 +604,8 @@ fn on_triangle(weights: [f64; 3]) -> [f64; 3] {
 /// on the fixed vertices alone and on only the first `size` eigenfunctions, then each free
 /// vertex sent to the place nearest Φ(v) C, found from the nearest of the samples `sources`
 /// and walked downhill over the mesh from there; the fixed vertices keep their images.
+/// `None` when there is nothing to fit or to place (fewer fixed vertices than `size`, no
+/// free vertex, no sample).
 /// Why: a map wrong on a whole region stays wrong when its free vertices walk from their
 /// own images (centaur2's glued copy: every candidate keeps the human upper body in place
 /// while the horse body, snapped, is reflected); the lowest eigenfunctions reach over the
@@ -621,16 +623,16 @@ pub fn functional_start(
     fixed: &[bool],
     size: usize,
     par: Par,
-) -> Result<Vec<u32>, GmdsError> {
+) -> Result<Option<Vec<u32>>, GmdsError> {
     let (n, k) = (vectors.nrows(), vectors.ncols());
     check_partial_map(n, mass, image_vertex, fixed, sources)?;
     let size = size.min(k);
     let fixed_vertices: Vec<usize> = (0..n).filter(|&v| fixed[v]).collect();
     let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
-    let mut images = image_vertex.to_vec();
     if size == 0 || fixed_vertices.len() < size || free.is_empty() || sources.is_empty() {
-        return Ok(images);
+        return Ok(None);
     }
+    let mut images = image_vertex.to_vec();
     let rows = Rows::new(vectors);
     let weighted = |v: usize, row: &[f64], c: usize| mass[v].sqrt() * row[c];
     let left = Mat::from_fn(fixed_vertices.len(), size, |i, c| {
@@ -654,5 +656,5 @@ pub fn functional_start(
             images[v] = descend(&rows, surface, &target, sources[nearest[i]]).0;
         }
     }
-    Ok(images)
+    Ok(Some(images))
 }

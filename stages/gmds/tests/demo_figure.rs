@@ -730,7 +730,9 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
             Par::Seq,
         )
     };
-    let functional = start(diffsym_gmds::FUNCTIONAL_START_EIGENFUNCTIONS).unwrap();
+    let functional = start(diffsym_gmds::FUNCTIONAL_START_EIGENFUNCTIONS)
+        .unwrap()
+        .expect("a quarter free and the rest fixed is enough to fit");
     let own = exact(&place(None));
     let started = exact(&functional);
     let placed = exact(&place(Some(&functional)));
@@ -756,7 +758,7 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
             &s.sources,
             &outside,
             &fixed,
-            15,
+            diffsym_gmds::FUNCTIONAL_START_EIGENFUNCTIONS,
             Par::Seq,
         )
         .is_err()
