@@ -95,12 +95,29 @@ impl Rows {
     }
 
     fn squared_distance(&self, v: u32, target: &[f64]) -> f64 {
-        self.row(v, target.len())
-            .iter()
-            .zip(target)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum()
+        squared_distance(self.row(v, target.len()), target)
     }
+}
+
+/// ‖a − b‖² over the shorter of the two, summed in four interleaved lanes: one running sum
+/// is a chain of dependent additions the compiler may not reorder, four it can vectorise
+/// (the downhill walks of the placements spend most of their time here).
+fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    let (a_chunks, a_tail) = a.as_chunks::<4>();
+    let (b_chunks, b_tail) = b.as_chunks::<4>();
+    let mut lanes = [0.0; 4];
+    for (x, y) in a_chunks.iter().zip(b_chunks) {
+        for l in 0..4 {
+            let d = x[l] - y[l];
+            lanes[l] += d * d;
+        }
+    }
+    let tail: f64 = a_tail
+        .iter()
+        .zip(b_tail)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum();
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
 }
 
 /// Polishes the vertex map `initial` (one image vertex per vertex) with the eigenbasis
@@ -528,15 +545,7 @@ fn closest_point(
         let t = surface.triangles()[face as usize];
         let [a, b, c] = t.map(|v| rows.row(v, k));
         // p(u, w) = a + u (b − a) + w (c − a); minimise ‖p − target‖² over the triangle.
-        let (mut e1e1, mut e1e2, mut e2e2, mut e1r, mut e2r) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for i in 0..k {
-            let (e1, e2, r) = (b[i] - a[i], c[i] - a[i], target[i] - a[i]);
-            e1e1 += e1 * e1;
-            e1e2 += e1 * e2;
-            e2e2 += e2 * e2;
-            e1r += e1 * r;
-            e2r += e2 * r;
-        }
+        let [e1e1, e1e2, e2e2, e1r, e2r] = triangle_products(a, b, c, target);
         // ‖a + u e1 + w e2 − target‖² less ‖target − a‖², added back once per triangle.
         let cost = |u: f64, w: f64| {
             -2.0 * (u * e1r + w * e2r) + u * u * e1e1 + 2.0 * u * w * e1e2 + w * w * e2e2
@@ -572,7 +581,7 @@ fn closest_point(
             let s = s.clamp(0.0, 1.0);
             push((1.0 - s, s));
         }
-        let r2: f64 = (0..k).map(|i| (target[i] - a[i]).powi(2)).sum();
+        let r2 = squared_distance(target, a);
         for &(u, w) in &candidates[..count] {
             let d = r2 + cost(u, w);
             if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
@@ -587,6 +596,40 @@ fn closest_point(
         }
     }
     best.map(|(_, p)| p)
+}
+
+/// The products [e1·e1, e1·e2, e2·e2, e1·r, e2·r] of e1 = b − a, e2 = c − a and
+/// r = target − a, each summed in four interleaved lanes (as in [`squared_distance`]).
+fn triangle_products(a: &[f64], b: &[f64], c: &[f64], target: &[f64]) -> [f64; 5] {
+    let mut lanes = [[0.0; 4]; 5];
+    let mut tail = [0.0; 5];
+    let chunks = a
+        .as_chunks::<4>()
+        .0
+        .iter()
+        .zip(b.as_chunks::<4>().0)
+        .zip(c.as_chunks::<4>().0)
+        .zip(target.as_chunks::<4>().0);
+    for (((a, b), c), t) in chunks {
+        for l in 0..4 {
+            let (e1, e2, r) = (b[l] - a[l], c[l] - a[l], t[l] - a[l]);
+            lanes[0][l] += e1 * e1;
+            lanes[1][l] += e1 * e2;
+            lanes[2][l] += e2 * e2;
+            lanes[3][l] += e1 * r;
+            lanes[4][l] += e2 * r;
+        }
+    }
+    let k = a.len().min(b.len()).min(c.len()).min(target.len());
+    for i in k / 4 * 4..k {
+        let (e1, e2, r) = (b[i] - a[i], c[i] - a[i], target[i] - a[i]);
+        tail[0] += e1 * e1;
+        tail[1] += e1 * e2;
+        tail[2] += e2 * e2;
+        tail[3] += e1 * r;
+        tail[4] += e2 * r;
+    }
+    std::array::from_fn(|s| (lanes[s][0] + lanes[s][1]) + (lanes[s][2] + lanes[s][3]) + tail[s])
 }
 
 /// Barycentric weights clamped to the triangle (rounding can leave −1e-17) and summing to 1.
@@ -657,4 +700,53 @@ pub fn functional_start(
         }
     }
     Ok(Some(images))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values with no pattern the lanes could hide an error behind.
+    fn values(len: usize, seed: f64) -> Vec<f64> {
+        (0..len)
+            .map(|i| ((i as f64 + seed) * 1.618_033_988_75).sin() * (1.0 + i as f64 * 0.1))
+            .collect()
+    }
+
+    #[test]
+    fn the_lane_sums_equal_the_plain_ones_at_every_length() {
+        for len in [0, 1, 3, 4, 5, 8, 15, 16, 17, 100, 101] {
+            let (a, b, c, t) = (
+                values(len, 0.0),
+                values(len, 1.0),
+                values(len, 2.0),
+                values(len, 3.0),
+            );
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
+            let scale = 1.0 + plain;
+            assert!(
+                (squared_distance(&a, &b) - plain).abs() <= 1e-13 * scale,
+                "length {len}"
+            );
+            let mut expected = [0.0; 5];
+            for i in 0..len {
+                let (e1, e2, r) = (b[i] - a[i], c[i] - a[i], t[i] - a[i]);
+                expected[0] += e1 * e1;
+                expected[1] += e1 * e2;
+                expected[2] += e2 * e2;
+                expected[3] += e1 * r;
+                expected[4] += e2 * r;
+            }
+            let got = triangle_products(&a, &b, &c, &t);
+            for s in 0..5 {
+                let scale = 1.0 + expected[s].abs();
+                assert!(
+                    (got[s] - expected[s]).abs() <= 1e-12 * scale,
+                    "length {len}, product {s}: {} against {}",
+                    got[s],
+                    expected[s]
+                );
+            }
+        }
+    }
 }

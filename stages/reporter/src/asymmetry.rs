@@ -87,28 +87,30 @@ pub fn local_asymmetry(
     let image_norms = squared_norms(&images);
     let mut per_vertex = vec![0.0; n];
     let mut per_vertex_rms = vec![0.0; n];
-    let mut near = Mat::<f64>::zeros(BLOCK.min(n), m);
-    let mut far = Mat::<f64>::zeros(BLOCK.min(n), m);
+    // Sample by vertex, so that one vertex's products with every sample lie in one column
+    // (faer is column-major): read along a row they were a cache line apart each.
+    let mut near = Mat::<f64>::zeros(m, BLOCK.min(n));
+    let mut far = Mat::<f64>::zeros(m, BLOCK.min(n));
     for first in (0..n).step_by(BLOCK) {
         let rows = BLOCK.min(n - first);
         let own = rows_to_mat(rows, dim, |i| embedding.vertex((first + i) as u32).to_vec());
         let imaged = rows_to_mat(rows, dim, |i| point(&map.vertex_images[first + i]));
         let (own_norms, imaged_norms) = (squared_norms(&own), squared_norms(&imaged));
-        let mut near = near.as_mut().subrows_mut(0, rows);
-        let mut far = far.as_mut().subrows_mut(0, rows);
+        let mut near = near.as_mut().subcols_mut(0, rows);
+        let mut far = far.as_mut().subcols_mut(0, rows);
         matmul(
             near.as_mut(),
             Accum::Replace,
-            own.as_ref(),
-            samples.transpose(),
+            samples.as_ref(),
+            own.transpose(),
             1.0,
             par,
         );
         matmul(
             far.as_mut(),
             Accum::Replace,
-            imaged.as_ref(),
-            images.transpose(),
+            images.as_ref(),
+            imaged.transpose(),
             1.0,
             par,
         );
@@ -120,11 +122,11 @@ pub fn local_asymmetry(
             let mut squares = 0.0;
             for j in 0..m {
                 let d_near =
-                    distance_from_gram(own_norms[i], sample_norms[j], near[(i, j)], || {
+                    distance_from_gram(own_norms[i], sample_norms[j], near[(j, i)], || {
                         exact_distance(&own, i, &samples, j)
                     });
                 let d_far =
-                    distance_from_gram(imaged_norms[i], image_norms[j], far[(i, j)], || {
+                    distance_from_gram(imaged_norms[i], image_norms[j], far[(j, i)], || {
                         exact_distance(&imaged, i, &images, j)
                     });
                 worst = worst.max((d_near - d_far).abs());
