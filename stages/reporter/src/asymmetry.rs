@@ -17,7 +17,7 @@
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
+use faer::{Accum, Mat, MatRef, Par};
 
 use crate::ReportError;
 
@@ -91,6 +91,7 @@ pub fn local_asymmetry(
     // (faer is column-major): read along a row they were a cache line apart each.
     let mut near = Mat::<f64>::zeros(m, BLOCK.min(n));
     let mut far = Mat::<f64>::zeros(m, BLOCK.min(n));
+    let (mut d_near, mut d_far) = (vec![0.0; m], vec![0.0; m]);
     for first in (0..n).step_by(BLOCK) {
         let rows = BLOCK.min(n - first);
         let own = rows_to_mat(rows, dim, |i| embedding.vertex((first + i) as u32).to_vec());
@@ -118,20 +119,21 @@ pub fn local_asymmetry(
             .iter_mut()
             .zip(&mut per_vertex_rms[first..first + rows]);
         for (i, (value, rms)) in block.enumerate() {
-            let mut worst: f64 = 0.0;
-            let mut squares = 0.0;
-            for j in 0..m {
-                let d_near =
-                    distance_from_gram(own_norms[i], sample_norms[j], near[(j, i)], || {
-                        exact_distance(&own, i, &samples, j)
-                    });
-                let d_far =
-                    distance_from_gram(imaged_norms[i], image_norms[j], far[(j, i)], || {
-                        exact_distance(&imaged, i, &images, j)
-                    });
-                worst = worst.max((d_near - d_far).abs());
-                squares += (d_near - d_far).powi(2);
-            }
+            distances_from_gram(
+                own_norms[i],
+                &sample_norms,
+                column(near.as_ref(), i),
+                &mut d_near,
+                |j| exact_distance(&own, i, &samples, j),
+            );
+            distances_from_gram(
+                imaged_norms[i],
+                &image_norms,
+                column(far.as_ref(), i),
+                &mut d_far,
+                |j| exact_distance(&imaged, i, &images, j),
+            );
+            let (worst, squares) = worst_and_squares(&d_near, &d_far);
             *value = worst / normaliser;
             *rms = (squares / m as f64).sqrt() / normaliser;
         }
@@ -229,15 +231,56 @@ fn rows_to_mat(rows: usize, dim: usize, row: impl Fn(usize) -> Vec<f64>) -> Mat<
     out
 }
 
-/// |a − b| from |a|², |b|² and a·b; where cancellation would leave fewer than about ten
-/// digits (|a − b|² below 1e-6 of |a|² + |b|², i.e. nearby points) it is computed directly.
-fn distance_from_gram(a: f64, b: f64, ab: f64, exact: impl Fn() -> f64) -> f64 {
-    let squared = a + b - 2.0 * ab;
-    if squared < 1e-6 * (a + b) {
-        exact()
-    } else {
-        squared.sqrt()
+/// Column `i` of `m` as a slice.
+fn column(m: MatRef<'_, f64>, i: usize) -> &[f64] {
+    m.col(i)
+        .try_as_col_major()
+        .expect("the columns of an owned matrix and of its column blocks are contiguous")
+        .as_slice()
+}
+
+/// |a − b_j| into `out[j]` from |a|², every |b_j|² and every a·b_j; where cancellation would
+/// leave fewer than about ten digits (|a − b_j|² below 1e-6 of |a|² + |b_j|², i.e. nearby
+/// points) it is `exact(j)`. All square roots first, in one loop the compiler vectorises,
+/// then the few exact ones: a branch per entry kept them one at a time.
+fn distances_from_gram(
+    a: f64,
+    b: &[f64],
+    ab: &[f64],
+    out: &mut [f64],
+    exact: impl Fn(usize) -> f64,
+) {
+    for ((d, &b), &ab) in out.iter_mut().zip(b).zip(ab) {
+        *d = (a + b - 2.0 * ab).max(0.0).sqrt();
     }
+    for (j, (d, &b)) in out.iter_mut().zip(b).enumerate() {
+        if *d * *d < 1e-6 * (a + b) {
+            *d = exact(j);
+        }
+    }
+}
+
+/// max_j |x_j − y_j| and Σ_j (x_j − y_j)², each over four interleaved lanes.
+fn worst_and_squares(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let (x_chunks, x_tail) = x.as_chunks::<4>();
+    let (y_chunks, y_tail) = y.as_chunks::<4>();
+    let (mut worst, mut squares) = ([0.0f64; 4], [0.0; 4]);
+    for (x, y) in x_chunks.iter().zip(y_chunks) {
+        for l in 0..4 {
+            let d = x[l] - y[l];
+            worst[l] = worst[l].max(d.abs());
+            squares[l] += d * d;
+        }
+    }
+    for (x, y) in x_tail.iter().zip(y_tail) {
+        let d = x - y;
+        worst[0] = worst[0].max(d.abs());
+        squares[0] += d * d;
+    }
+    (
+        worst[0].max(worst[1]).max(worst[2].max(worst[3])),
+        (squares[0] + squares[1]) + (squares[2] + squares[3]),
+    )
 }
 
 /// |row i of x − row j of y|, summed directly.
