@@ -249,8 +249,10 @@ impl DiffusionEmbedding {
     }
 }
 
-/// ‖x − y‖² of two equally long vectors.
-pub(crate) fn squared_distance(x: &[f64], y: &[f64]) -> f64 {
+/// ‖x − y‖² of two equally long vectors (over the shorter, where they are not), summed in
+/// four lanes: the embedding's distances and GMDS's downhill walks in the eigenbasis both
+/// spend their time here.
+pub fn squared_distance(x: &[f64], y: &[f64]) -> f64 {
     // Four accumulators let the compiler keep independent adds in flight.
     let mut acc = [0.0; 4];
     let (xc, xr) = x.as_chunks::<4>();

@@ -13,6 +13,7 @@
 use std::time::Instant;
 
 use diffsym_distance::SurfacePoint;
+use diffsym_distance::diffusion::squared_distance;
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Par, Side};
@@ -97,27 +98,6 @@ impl Rows {
     fn squared_distance(&self, v: u32, target: &[f64]) -> f64 {
         squared_distance(self.row(v, target.len()), target)
     }
-}
-
-/// ‖a − b‖² over the shorter of the two, summed in four interleaved lanes: one running sum
-/// is a chain of dependent additions the compiler may not reorder, four it can vectorise
-/// (the downhill walks of the placements spend most of their time here).
-fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
-    let (a_chunks, a_tail) = a.as_chunks::<4>();
-    let (b_chunks, b_tail) = b.as_chunks::<4>();
-    let mut lanes = [0.0; 4];
-    for (x, y) in a_chunks.iter().zip(b_chunks) {
-        for l in 0..4 {
-            let d = x[l] - y[l];
-            lanes[l] += d * d;
-        }
-    }
-    let tail: f64 = a_tail
-        .iter()
-        .zip(b_tail)
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum();
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
 }
 
 /// Polishes the vertex map `initial` (one image vertex per vertex) with the eigenbasis
@@ -599,7 +579,7 @@ fn closest_point(
 }
 
 /// The products [e1·e1, e1·e2, e2·e2, e1·r, e2·r] of e1 = b − a, e2 = c − a and
-/// r = target − a, each summed in four interleaved lanes (as in [`squared_distance`]).
+/// r = target − a, each summed in four interleaved lanes, as [`squared_distance`] is.
 fn triangle_products(a: &[f64], b: &[f64], c: &[f64], target: &[f64]) -> [f64; 5] {
     let mut lanes = [[0.0; 4]; 5];
     let mut tail = [0.0; 5];
