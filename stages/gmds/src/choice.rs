@@ -9,7 +9,7 @@ use diffsym_search::{SearchParams, Symmetry};
 use faer::{MatRef, Par};
 
 use crate::{
-    DenseMap, GeodesicSamples, GmdsError, GmdsParams, Surface, dense_map, screen,
+    DenseMap, GeodesicSamples, GmdsError, GmdsParams, Surface, dense_map, nearest_isometry, screen,
     triangulation_dense_map,
 };
 
@@ -20,7 +20,7 @@ use crate::{
 /// right and whose triangulation is symmetric). A partly wrong map snaps the parts it gets
 /// right (the second maps of michael1 and michael2, planes 11-12° off: 0.61 and 0.59), so
 /// confirmation only puts confirmed maps before the others and the functional residual
-/// decides within each group.
+/// decides within each group (ties broken by the involution: [`crate::nearest_isometry`]).
 pub const CONFIRMED_SNAP: f64 = 0.5;
 
 /// One mesh's data that the screen and the dense maps read.
@@ -61,7 +61,8 @@ pub struct Chosen {
     pub residuals: Vec<(usize, f64)>,
     /// (candidate id, dense map) of every refined candidate, the best first: the confirmed
     /// ones ([`CONFIRMED_SNAP`]) before the others, each group by the dense map's functional
-    /// residual.
+    /// residual, and first of all the leading group's [`crate::nearest_isometry`] (the
+    /// involution decides between residuals within [`crate::RESIDUAL_TIE`]).
     pub maps: Vec<(usize, DenseMap)>,
     /// When the triangulation's own reflection was made a dense map (none of the candidates'
     /// maps confirmed: [`crate::triangulation_dense_map`]): the id it has in `maps`, the one
@@ -164,11 +165,13 @@ pub fn choose_dense_maps(
     // triangulation's own reflection, found without a metric map, is one more (kid12, whose
     // search found only two candidates, both front-to-back swaps). The vertices it does not
     // reach may also start from the refined map nearest a functional isometry.
-    let nearest_isometry = chosen
-        .maps
-        .iter()
-        .map(|(_, map)| map)
-        .min_by(|a, b| a.functional_residual.total_cmp(&b.functional_residual));
+    let second_start = nearest_isometry(
+        chosen
+            .maps
+            .iter()
+            .map(|(_, map)| (map.functional_residual, map.involution)),
+    )
+    .map(|i| &chosen.maps[i].1);
     if !chosen.maps.iter().any(|(_, map)| confirmed(map))
         && let Some(map) = triangulation_dense_map(
             data.embedding,
@@ -176,7 +179,7 @@ pub fn choose_dense_maps(
             data.mass,
             data.surface,
             data.sources,
-            nearest_isometry.map(|map| map.image_vertex.as_slice()),
+            second_start.map(|map| map.image_vertex.as_slice()),
             par,
         )?
     {
@@ -196,6 +199,22 @@ pub fn choose_dense_maps(
             .then(a.1.functional_residual.total_cmp(&b.1.functional_residual))
             .then(a.0.cmp(&b.0))
     });
+    // Within the leading group, residuals too close to tell apart are decided by the
+    // involution ([`nearest_isometry`]).
+    let leading = chosen
+        .maps
+        .first()
+        .map(|(_, map)| confirmed(map))
+        .unwrap_or(false);
+    let group = chosen
+        .maps
+        .iter()
+        .take_while(|(_, map)| confirmed(map) == leading)
+        .map(|(_, map)| (map.functional_residual, map.involution));
+    if let Some(best) = nearest_isometry(group) {
+        let map = chosen.maps.remove(best);
+        chosen.maps.insert(0, map);
+    }
     Ok(chosen)
 }
 

@@ -1067,11 +1067,44 @@ fn extend_and_polish(
 /// 0.0046 -> 0.0077; 10 left kid12 at 0.015 and kid04 at 0.0043; 20 left centaur2 at 0.068.
 pub const FUNCTIONAL_START_EIGENFUNCTIONS: usize = 15;
 
+/// Relative margin within which two functional residuals count as equal in
+/// [`nearest_isometry`]. The residual is measured on the lowest
+/// [`diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS`] eigenfunctions, which do not see a
+/// limb twisted about its axis or a free part placed a few rings off. Measured (`diffsym
+/// run`, every refined map scored with `diffsym eval`, on the 27 shared meshes and the 12
+/// glued TOSCA copies of table 1, with `--refine 4 --screen 8`): the two maps nearest an
+/// isometry were 0.4 % apart on david2's glued copy (d_C 0.0099 for the nearer, 0.0043 for
+/// the other, involution 0.54 against 0.78) and 3 % apart among kid12's placements (0.0077
+/// against 0.0046, involution 0.78 against 0.81); every other pair was 6 % or more apart,
+/// 1.3 % on michael1's glued copy, where both are the same map.
+pub const RESIDUAL_TIE: f64 = 0.05;
+
+/// Which of several vertex maps, each given as (functional residual, involution fraction), is
+/// the nearest a functional isometry: the lowest residual, except that every map within
+/// [`RESIDUAL_TIE`] of it is tied with it, and of the tied ones the nearest an involution
+/// ([`involution_fraction`]) is kept, as a reflection's map is one. `None` for no maps.
+pub fn nearest_isometry(scores: impl IntoIterator<Item = (f64, f64)>) -> Option<usize> {
+    let scores: Vec<(f64, f64)> = scores.into_iter().collect();
+    let lowest = scores
+        .iter()
+        .map(|&(residual, _)| residual)
+        .min_by(f64::total_cmp)?;
+    let tied = lowest + RESIDUAL_TIE * lowest.abs();
+    scores
+        .iter()
+        .enumerate()
+        .filter(|(_, (residual, _))| *residual <= tied)
+        .max_by(|(a, (ra, ia)), (b, (rb, ib))| {
+            ia.total_cmp(ib).then(rb.total_cmp(ra)).then(b.cmp(a))
+        })
+        .map(|(i, _)| i)
+}
+
 /// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
 /// from their own images, from `second_start` where given, and from a
-/// [`spectral::functional_start`] (its candidates the samples `sources`); the placement with
-/// the lowest functional residual (over every vertex) is kept and returned with that
-/// residual.
+/// [`spectral::functional_start`] (its candidates the samples `sources`); the placement
+/// nearest a functional isometry ([`nearest_isometry`]: the functional residual over every
+/// vertex, ties broken by the involution fraction) is kept and returned with its residual.
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1117,22 +1150,22 @@ fn place_nearer_isometry(
         FUNCTIONAL_START_EIGENFUNCTIONS,
         par,
     )?;
-    let mut best = place(None)?;
-    let mut residuals = vec![best.2];
+    let mut placements = vec![place(None)?];
     // Without a functional start (nothing to fit) its placement would be the own one again.
     for start in second_start.into_iter().chain(functional.as_deref()) {
-        let placed = place(Some(start))?;
-        residuals.push(placed.2);
-        if placed.2 < best.2 {
-            best = placed;
-        }
+        placements.push(place(Some(start))?);
     }
+    let scores: Vec<(f64, f64)> = placements
+        .iter()
+        .map(|(image_vertex, _, residual)| (*residual, involution_fraction(surface, image_vertex)))
+        .collect();
+    let kept = nearest_isometry(scores.iter().copied()).unwrap_or(0);
     tracing::debug!(
-        ?residuals,
-        kept = best.2,
-        "functional residuals of the free vertices placed from each start (own, second, functional)"
+        ?scores,
+        kept,
+        "functional residuals and involution of the free vertices placed from each start (own, second, functional)"
     );
-    Ok(best)
+    Ok(placements.swap_remove(kept))
 }
 
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
@@ -1141,8 +1174,8 @@ fn place_nearer_isometry(
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
 /// starting from the nearest reached vertex's image, with `second_start` (another map's
 /// image of every vertex) also from there, and from a functional start (as in
-/// [`place_nearer_isometry`]): the placement nearest a functional isometry (lowest
-/// functional residual) is kept. Why several: on david1's glued copy the triangulation reaches
+/// [`place_nearer_isometry`]): the placement nearest a functional isometry
+/// ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
 /// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all
 /// the wrong swap, the metric start is the one further from an isometry (residual 0.65
@@ -1636,6 +1669,26 @@ fn transfer(surface: &Surface, point: SurfacePoint, next: u32) -> SurfacePoint {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn residuals_within_the_tie_are_decided_by_the_involution() {
+        assert_eq!(nearest_isometry(std::iter::empty()), None);
+        // The lowest residual wins against a higher involution outside the margin ...
+        let apart = 0.10 * (1.0 + RESIDUAL_TIE) + 1e-9;
+        assert_eq!(nearest_isometry([(apart, 0.9), (0.10, 0.5)]), Some(1));
+        // ... and loses to it inside (david2's glued copy: 0.0848 / 0.78 against 0.0845 / 0.54).
+        assert_eq!(nearest_isometry([(0.0848, 0.78), (0.0845, 0.54)]), Some(0));
+        // kid12's placements: own 0.2790 / 0.8065, second 0.6541 / 0.7498, functional 0.2710 / 0.7833.
+        assert_eq!(
+            nearest_isometry([(0.2790, 0.8065), (0.6541, 0.7498), (0.2710, 0.7833)]),
+            Some(0)
+        );
+        // A tie in both keeps the lower residual, then the earlier map.
+        assert_eq!(nearest_isometry([(0.101, 0.8), (0.100, 0.8)]), Some(1));
+        assert_eq!(nearest_isometry([(0.1, 0.8), (0.1, 0.8)]), Some(0));
+        // A map outside the margin never wins, however near an involution it is.
+        assert_eq!(nearest_isometry([(0.0, 0.1), (1e-12, 1.0)]), Some(0));
+    }
 
     /// The unit square split along 1-2, with an embedding that is a scaled copy of the
     /// plane (two eigenvectors x and y with equal eigenvalues), and a point's position in it.
