@@ -915,7 +915,9 @@ pub struct DenseMap {
     /// Seconds of the spectral polish of the vertex map ([`spectral_polish`]).
     pub polish_seconds: f64,
     /// Fraction of the vertices whose image was snapped onto the triangulation's own
-    /// symmetry ([`snap_to_triangulation`]); 0 where the mesh is not triangulated
+    /// symmetry ([`snap_to_triangulation`]) by the first snap, of the metric map (those
+    /// snapped again after the placement of the free vertices are not counted: the choice
+    /// between maps was measured on the first); 0 where the mesh is not triangulated
     /// symmetrically.
     pub snapped: f64,
     /// Seconds of the snap and of placing the vertices it left free again
@@ -1100,6 +1102,76 @@ pub fn nearest_isometry(scores: impl IntoIterator<Item = (f64, f64)>) -> Option<
         .map(|(i, _)| i)
 }
 
+/// Most times [`place_nearer_isometry`] snaps its placed map again.
+const SNAP_ROUNDS: usize = 3;
+
+/// The free vertices of `image_vertex` (those not `fixed`) placed as [`place_from_starts`]
+/// places them, then the placed map snapped onto the triangulation's own symmetry again
+/// ([`snap_to_triangulation`]): the vertices it newly snaps join the fixed ones with their
+/// combinatorial images and the others are placed again from their placed images, until a
+/// round snaps none (at most [`SNAP_ROUNDS`]). Returned with the last placement's functional
+/// residual. Why: once placed, the free vertices lie near the true automorphism where the
+/// first snap's metric map did not, so seeds there now pass the snap's checks (measured on
+/// the 27 shared meshes and the 12 glued TOSCA copies: most of the growth in the first round,
+/// a little in the second; kid12 0.0046 → 0.0022, horse1's glued copy 0.0099 → 0.0041).
+// Every argument is a different piece of one map's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
+fn place_nearer_isometry(
+    eigenvectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    sources: &[u32],
+    image_vertex: &[u32],
+    fixed: &[bool],
+    second_start: Option<&[u32]>,
+    par: Par,
+) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+    let mut images = image_vertex.to_vec();
+    let mut fixed = fixed.to_vec();
+    let mut placed = place_from_starts(
+        eigenvectors,
+        mass,
+        surface,
+        sources,
+        &images,
+        &fixed,
+        second_start,
+        par,
+    )?;
+    for round in 0..SNAP_ROUNDS {
+        let again = snap_to_triangulation(surface, &placed.0);
+        let before = fixed.iter().filter(|&&f| f).count();
+        for (v, (is_fixed, image)) in fixed.iter_mut().zip(&mut images).enumerate() {
+            if !*is_fixed {
+                *is_fixed = again.snapped[v];
+                *image = again.image_vertex[v];
+            }
+        }
+        let after = fixed.iter().filter(|&&f| f).count();
+        tracing::debug!(
+            round,
+            before,
+            after,
+            "fixed vertices after snapping the placed map"
+        );
+        if after == before {
+            break;
+        }
+        placed = place_from_starts(
+            eigenvectors,
+            mass,
+            surface,
+            sources,
+            &images,
+            &fixed,
+            None,
+            par,
+        )?;
+    }
+    Ok(placed)
+}
+
 /// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
 /// from their own images, from `second_start` where given, and from a
 /// [`spectral::functional_start`] (its candidates the samples `sources`); the placement
@@ -1108,7 +1180,7 @@ pub fn nearest_isometry(scores: impl IntoIterator<Item = (f64, f64)>) -> Option<
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
-fn place_nearer_isometry(
+fn place_from_starts(
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
     surface: &Surface,
