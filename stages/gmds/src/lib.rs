@@ -136,6 +136,18 @@ impl Surface {
         &self.triangles
     }
 
+    /// A vertex's valence and its number of triangles, which differ by one at a boundary: a
+    /// vertex and its image under an automorphism of the triangulation share both.
+    pub fn signature(&self, v: u32) -> (usize, usize) {
+        let mut neighbours: Vec<u32> = self.neighbours(v).collect();
+        neighbours.sort_unstable();
+        neighbours.dedup();
+        (
+            neighbours.len(),
+            self.fans.get(v as usize).map_or(0, Vec::len),
+        )
+    }
+
     /// The vertices sharing an edge with `v`: the other corners of its fan's triangles (an
     /// interior neighbour comes twice, once from each triangle of the edge).
     pub fn neighbours(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
@@ -1109,11 +1121,15 @@ const SNAP_ROUNDS: usize = 3;
 /// places them, then the placed map snapped onto the triangulation's own symmetry again
 /// ([`snap_to_triangulation`]): the vertices it newly snaps join the fixed ones with their
 /// combinatorial images and the others are placed again from their placed images, until a
-/// round snaps none (at most [`SNAP_ROUNDS`]). Returned with the last placement's functional
-/// residual. Why: once placed, the free vertices lie near the true automorphism where the
+/// round snaps none (at most [`SNAP_ROUNDS`]). A newly snapped vertex is fixed only where its
+/// image has its valence and number of triangles ([`Surface::signature`]): near a seam
+/// triangulated differently the snap of a placed map otherwise fixes images a ring off (16 of
+/// 107 on the seamed grid of the test
+/// `the_triangulation_map_places_its_unreached_vertices_whatever_the_second_start`). Returned
+/// with the last placement's functional residual. Why: once placed, the free vertices lie near the true automorphism where the
 /// first snap's metric map did not, so seeds there now pass the snap's checks (measured on
 /// the 27 shared meshes and the 12 glued TOSCA copies: most of the growth in the first round,
-/// a little in the second; kid12 0.0046 → 0.0022, horse1's glued copy 0.0099 → 0.0041).
+/// a little in the second; kid12 0.0046 → 0.0035, horse1's glued copy 0.0099 → 0.0045).
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1144,8 +1160,9 @@ fn place_nearer_isometry(
         let before = fixed.iter().filter(|&&f| f).count();
         for (v, (is_fixed, image)) in fixed.iter_mut().zip(&mut images).enumerate() {
             if !*is_fixed {
-                *is_fixed = again.snapped[v];
                 *image = again.image_vertex[v];
+                *is_fixed =
+                    again.snapped[v] && surface.signature(v as u32) == surface.signature(*image);
             }
         }
         let after = fixed.iter().filter(|&&f| f).count();
