@@ -1117,8 +1117,8 @@ pub fn nearest_isometry(scores: impl IntoIterator<Item = (f64, f64)>) -> Option<
 /// Most times [`place_nearer_isometry`] snaps its placed map again.
 const SNAP_ROUNDS: usize = 3;
 
-/// The free vertices of `image_vertex` (those not `fixed`) placed as [`place_from_starts`]
-/// places them, then the placed map snapped onto the triangulation's own symmetry again
+/// The free vertices of `image_vertex` (those not `fixed`) placed from several starts (below),
+/// then the placed map snapped onto the triangulation's own symmetry again
 /// ([`snap_to_triangulation`]): the vertices it newly snaps join the fixed ones with their
 /// combinatorial images and the others are placed again from their placed images, until a
 /// round snaps none (at most [`SNAP_ROUNDS`]). A newly snapped vertex is fixed only where its
@@ -1126,10 +1126,11 @@ const SNAP_ROUNDS: usize = 3;
 /// triangulated differently the snap of a placed map otherwise fixes images a ring off (16 of
 /// 107 on the seamed grid of the test
 /// `the_triangulation_map_places_its_unreached_vertices_whatever_the_second_start`). Returned
-/// with the last placement's functional residual. Why: once placed, the free vertices lie near the true automorphism where the
-/// first snap's metric map did not, so seeds there now pass the snap's checks (measured on
-/// the 27 shared meshes and the 12 glued TOSCA copies: most of the growth in the first round,
-/// a little in the second; kid12 0.0046 → 0.0035, horse1's glued copy 0.0099 → 0.0045).
+/// with the last placement's functional residual. Why: once placed, the free vertices lie
+/// near the true automorphism where the first snap's metric map did not, so seeds there now
+/// pass the snap's checks (measured on the 27 shared meshes and the 12 glued TOSCA copies:
+/// most of the growth in the first round, a little in the second; kid12 0.0046 → 0.0035,
+/// horse1's glued copy 0.0099 → 0.0045).
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1143,18 +1144,70 @@ fn place_nearer_isometry(
     second_start: Option<&[u32]>,
     par: Par,
 ) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+    // The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
+    // from their own images, from `second_start` where given, and from a
+    // [`spectral::functional_start`] (its candidates the samples `sources`); the placement
+    // nearest a functional isometry ([`nearest_isometry`]: the functional residual over every
+    // vertex, ties broken by the involution fraction) is kept, with its residual.
+    let place_from_starts = |image_vertex: &[u32],
+                             fixed: &[bool],
+                             second_start: Option<&[u32]>|
+     -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+        let place =
+            |start: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+                let (image_vertex, vertices) = place_free_vertices(
+                    eigenvectors,
+                    mass,
+                    surface,
+                    image_vertex,
+                    fixed,
+                    start,
+                    &SpectralParams::default(),
+                    par,
+                )?;
+                let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
+                let residual = diffsym_search::spectral::functional_residual(
+                    eigenvectors,
+                    &every,
+                    &image_vertex,
+                    mass,
+                    diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
+                )
+                .map_err(|e| GmdsError::BadInput(e.to_string()))?;
+                Ok((image_vertex, vertices, residual))
+            };
+        let functional = spectral::functional_start(
+            eigenvectors,
+            mass,
+            surface,
+            sources,
+            image_vertex,
+            fixed,
+            FUNCTIONAL_START_EIGENFUNCTIONS,
+            par,
+        )?;
+        let mut placements = vec![place(None)?];
+        // Without a functional start (nothing to fit) its placement would be the own one again.
+        for start in second_start.into_iter().chain(functional.as_deref()) {
+            placements.push(place(Some(start))?);
+        }
+        let scores: Vec<(f64, f64)> = placements
+            .iter()
+            .map(|(image_vertex, _, residual)| {
+                (*residual, involution_fraction(surface, image_vertex))
+            })
+            .collect();
+        let kept = nearest_isometry(scores.iter().copied()).unwrap_or(0);
+        tracing::debug!(
+            ?scores,
+            kept,
+            "functional residuals and involution of the free vertices placed from each start (own, second, functional)"
+        );
+        Ok(placements.swap_remove(kept))
+    };
     let mut images = image_vertex.to_vec();
     let mut fixed = fixed.to_vec();
-    let mut placed = place_from_starts(
-        eigenvectors,
-        mass,
-        surface,
-        sources,
-        &images,
-        &fixed,
-        second_start,
-        par,
-    )?;
+    let mut placed = place_from_starts(&images, &fixed, second_start)?;
     for round in 0..SNAP_ROUNDS {
         let again = snap_to_triangulation(surface, &placed.0);
         let before = fixed.iter().filter(|&&f| f).count();
@@ -1175,86 +1228,9 @@ fn place_nearer_isometry(
         if after == before {
             break;
         }
-        placed = place_from_starts(
-            eigenvectors,
-            mass,
-            surface,
-            sources,
-            &images,
-            &fixed,
-            None,
-            par,
-        )?;
+        placed = place_from_starts(&images, &fixed, None)?;
     }
     Ok(placed)
-}
-
-/// The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
-/// from their own images, from `second_start` where given, and from a
-/// [`spectral::functional_start`] (its candidates the samples `sources`); the placement
-/// nearest a functional isometry ([`nearest_isometry`]: the functional residual over every
-/// vertex, ties broken by the involution fraction) is kept and returned with its residual.
-// Every argument is a different piece of one map's data; a struct around them would only
-// move the list.
-#[allow(clippy::too_many_arguments)]
-fn place_from_starts(
-    eigenvectors: MatRef<'_, f64>,
-    mass: &[f64],
-    surface: &Surface,
-    sources: &[u32],
-    image_vertex: &[u32],
-    fixed: &[bool],
-    second_start: Option<&[u32]>,
-    par: Par,
-) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
-    let place = |start: Option<&[u32]>| -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
-        let (image_vertex, vertices) = place_free_vertices(
-            eigenvectors,
-            mass,
-            surface,
-            image_vertex,
-            fixed,
-            start,
-            &SpectralParams::default(),
-            par,
-        )?;
-        let every: Vec<u32> = (0..image_vertex.len() as u32).collect();
-        let residual = diffsym_search::spectral::functional_residual(
-            eigenvectors,
-            &every,
-            &image_vertex,
-            mass,
-            diffsym_search::spectral::RESIDUAL_EIGENFUNCTIONS,
-        )
-        .map_err(|e| GmdsError::BadInput(e.to_string()))?;
-        Ok((image_vertex, vertices, residual))
-    };
-    let functional = spectral::functional_start(
-        eigenvectors,
-        mass,
-        surface,
-        sources,
-        image_vertex,
-        fixed,
-        FUNCTIONAL_START_EIGENFUNCTIONS,
-        par,
-    )?;
-    let mut placements = vec![place(None)?];
-    // Without a functional start (nothing to fit) its placement would be the own one again.
-    for start in second_start.into_iter().chain(functional.as_deref()) {
-        placements.push(place(Some(start))?);
-    }
-    let scores: Vec<(f64, f64)> = placements
-        .iter()
-        .map(|(image_vertex, _, residual)| (*residual, involution_fraction(surface, image_vertex)))
-        .collect();
-    let kept = nearest_isometry(scores.iter().copied()).unwrap_or(0);
-    tracing::debug!(
-        ?scores,
-        kept,
-        "functional residuals and involution of the free vertices placed from each start (own, second, functional)"
-    );
-    Ok(placements.swap_remove(kept))
 }
 
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
