@@ -136,18 +136,6 @@ impl Surface {
         &self.triangles
     }
 
-    /// A vertex's valence and its number of triangles, which differ by one at a boundary: a
-    /// vertex and its image under an automorphism of the triangulation share both.
-    pub fn signature(&self, v: u32) -> (usize, usize) {
-        let mut neighbours: Vec<u32> = self.neighbours(v).collect();
-        neighbours.sort_unstable();
-        neighbours.dedup();
-        (
-            neighbours.len(),
-            self.fans.get(v as usize).map_or(0, Vec::len),
-        )
-    }
-
     /// The vertices sharing an edge with `v`: the other corners of its fan's triangles (an
     /// interior neighbour comes twice, once from each triangle of the edge).
     pub fn neighbours(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
@@ -1122,7 +1110,7 @@ const SNAP_ROUNDS: usize = 3;
 /// ([`snap_to_triangulation`]): the vertices it newly snaps join the fixed ones with their
 /// combinatorial images and the others are placed again from their placed images, until a
 /// round snaps none (at most [`SNAP_ROUNDS`]). A newly snapped vertex is fixed only where its
-/// image has its valence and number of triangles ([`Surface::signature`]): near a seam
+/// image has its valence and boundary status ([`snap::alike_images`]): near a seam
 /// triangulated differently the snap of a placed map otherwise fixes images a ring off (16 of
 /// 107 on the seamed grid of the test
 /// `the_triangulation_map_places_its_unreached_vertices_whatever_the_second_start`). Returned
@@ -1210,12 +1198,12 @@ fn place_nearer_isometry(
     let mut placed = place_from_starts(&images, &fixed, second_start)?;
     for round in 0..SNAP_ROUNDS {
         let again = snap_to_triangulation(surface, &placed.0);
+        let alike = snap::alike_images(surface, &again.image_vertex);
         let before = fixed.iter().filter(|&&f| f).count();
         for (v, (is_fixed, image)) in fixed.iter_mut().zip(&mut images).enumerate() {
             if !*is_fixed {
                 *image = again.image_vertex[v];
-                *is_fixed =
-                    again.snapped[v] && surface.signature(v as u32) == surface.signature(*image);
+                *is_fixed = again.snapped[v] && alike[v];
             }
         }
         let after = fixed.iter().filter(|&&f| f).count();

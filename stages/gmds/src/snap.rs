@@ -580,6 +580,18 @@ impl Rings {
     }
 }
 
+/// Per vertex of `surface`, whether `image_vertex` sends it to a vertex of its own valence and
+/// boundary status (the signature the snap's steps compare), as any image under an
+/// automorphism of the triangulation must be.
+pub fn alike_images(surface: &Surface, image_vertex: &[u32]) -> Vec<bool> {
+    let mesh = Combinatorics::new(image_vertex.len(), surface.triangles());
+    image_vertex
+        .iter()
+        .enumerate()
+        .map(|(v, &w)| (w as usize) < image_vertex.len() && mesh.alike(v as u32, w))
+        .collect()
+}
+
 /// Snaps the vertex map `image_vertex` (one image vertex per vertex of the consistently
 /// oriented `surface`) onto a combinatorial automorphism of the triangulation near it, where
 /// the triangulation has one; see the module's documentation.
