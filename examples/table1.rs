@@ -30,11 +30,13 @@
 //! ```
 
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Parser;
-use diffsym::cache::EigenbasisCache;
+use diffsym::cache::{EigenbasisCache, write_atomically};
+use diffsym::evaluate::{SampleCount, parse_sample_count};
 use diffsym::spectrum::{Spectrum, SpectrumError, compute_spectrum};
 use diffsym_distance::{
     DiffusionEmbedding, DiffusionParams, DistanceError, Metric, MetricKind, SurfacePoint,
@@ -42,7 +44,7 @@ use diffsym_distance::{
 use diffsym_eigensolver::EigenParams;
 use diffsym_evaluation::EvaluationError;
 use diffsym_evaluation::maps::{IndexBase, PredictedMap, read_truth};
-use diffsym_evaluation::score::{ScoreParams, ScoringMesh, score};
+use diffsym_evaluation::score::{ScoreParams, ScoringMesh, score_maps};
 use diffsym_gmds::{GmdsError, GmdsParams};
 use diffsym_loader::ground_truth::{GroundTruthError, SymmetryGroundTruth};
 use diffsym_loader::{LoadError, Mesh};
@@ -58,6 +60,13 @@ const TOSCA: [&str; 12] = [
     "cat0", "cat1", "cat2", "cat3", "centaur1", "centaur2", "david1", "david2", "michael1",
     "michael2", "horse1", "horse2",
 ];
+
+/// Vertices scored per mesh by default: every vertex of the SHREC'16 kids (8,845-12,000
+/// scored), an evenly strided 12,000 of each TOSCA mesh. Why: the diffusion and geodesic maps
+/// of a glued kid differ on 3-4 % of the vertices, so 1,000 scored vertices meet a few dozen
+/// of them and the order of the two d_C can turn on which (kid02: 0.00174 / 0.00175 at 1,000,
+/// 0.00186 / 0.00183 on every vertex; kid14 0.00363 / 0.00369 and 0.00380 / 0.00373).
+const TABLE_SAMPLES: usize = 12_000;
 
 /// Perturbation seeds tried per TOSCA pose, from `--seed` on.
 const SEED_TRIES: u64 = 8;
@@ -93,9 +102,10 @@ struct Args {
     /// Smallest edge-graph distance between a TOSCA contact's ends, in units of √area.
     #[arg(long, default_value_t = 0.3)]
     min_detour: f64,
-    /// Vertices scored per map (evenly strided; one geodesic field each).
-    #[arg(long, default_value_t = 1000)]
-    samples: usize,
+    /// Vertices scored per mesh, a count or `all` (evenly strided; one geodesic field each,
+    /// shared by the mesh's maps).
+    #[arg(long, default_value_t = SampleCount(Some(TABLE_SAMPLES)), value_parser = parse_sample_count)]
+    samples: SampleCount,
     /// The shared data folder (default: $DIFFSYM_DATA, else ../shared/data above the working
     /// directory).
     #[arg(long, value_name = "DIR")]
@@ -109,6 +119,10 @@ struct Args {
     /// Write every row as JSON to this file.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Write every scored map into this folder as `<mesh>.<metric>.<coarse|gmds>.txt`: the
+    /// image of each input vertex, 0-based, one per line (`diffsym eval --map` reads it).
+    #[arg(long, value_name = "DIR")]
+    maps: Option<PathBuf>,
 }
 
 /// The `--metric` choice.
@@ -275,6 +289,33 @@ struct MeshMaps {
     coarse_seconds: f64,
     /// Seconds for GMDS and its extension.
     gmds_seconds: f64,
+    /// Seconds for scoring every map of the mesh (all metrics together).
+    score_seconds: f64,
+}
+
+/// One metric's two vertex maps of a mesh (an image vertex per cleaned vertex), before they
+/// are scored.
+struct MetricMaps {
+    /// The coarse map carried to every vertex by the nearest dense sample.
+    coarse: Vec<u32>,
+    /// The coarse map refined by GMDS and extended.
+    gmds: Vec<u32>,
+    /// The symmetry they come from.
+    symmetry: ChosenSymmetry,
+    /// Seconds for the coarse chain.
+    coarse_seconds: f64,
+    /// Seconds for GMDS and its extension.
+    gmds_seconds: f64,
+}
+
+/// What scoring one map measured.
+struct Scores {
+    /// d_C (eq. 23).
+    d_c: f64,
+    /// Fraction of scored vertices within 0.05·√area of the truth.
+    within_0_05: f64,
+    /// The reflection plane fitted to the map's pairs.
+    plane: ReflectionPlane,
 }
 
 /// Without against with topology change, for one map kind.
@@ -372,6 +413,8 @@ struct Runner {
     diffusion: DiffusionParams,
     /// Results per (mesh file, metric).
     done: HashMap<(PathBuf, String), MeshMaps>,
+    /// Folder the scored maps are written to, where asked.
+    maps: Option<PathBuf>,
 }
 
 impl Runner {
@@ -403,23 +446,59 @@ impl Runner {
         })
     }
 
-    /// The results of `file` under each of `metrics`, computed where not done before.
+    /// The results of `file` under each of `metrics`, computed where not done before. Every
+    /// map of the mesh is scored in one pass ([`score_maps`]: one geodesic field per true
+    /// partner, shared by the maps).
     fn measure(
         &mut self,
         file: &MeshFile,
         metrics: &[MetricKind],
     ) -> Result<Vec<MeshMaps>, Table1Error> {
         let key = |m: MetricKind| (file.path.clone(), m.to_string());
-        let mut prepared = None;
-        for &metric in metrics {
-            if self.done.contains_key(&key(metric)) {
-                continue;
-            }
-            if prepared.is_none() {
-                prepared = Some(self.prepare(file)?);
-            }
-            if let Some(p) = &prepared {
-                let maps = self.maps(p, metric)?;
+        let missing: Vec<MetricKind> = metrics
+            .iter()
+            .copied()
+            .filter(|&m| !self.done.contains_key(&key(m)))
+            .collect();
+        if !missing.is_empty() {
+            let p = self.prepare(file)?;
+            let made = missing
+                .iter()
+                .map(|&metric| self.maps(&p, metric))
+                .collect::<Result<Vec<_>, _>>()?;
+            let clock = Instant::now();
+            let maps: Vec<(MetricKind, &str, &[u32])> = missing
+                .iter()
+                .zip(&made)
+                .flat_map(|(&metric, m)| {
+                    [
+                        (metric, "coarse", m.coarse.as_slice()),
+                        (metric, "gmds", m.gmds.as_slice()),
+                    ]
+                })
+                .collect();
+            let mut scores = self.score_maps(&p, &maps)?.into_iter();
+            let score_seconds = clock.elapsed().as_secs_f64();
+            for (&metric, m) in missing.iter().zip(made) {
+                let (Some(coarse), Some(gmds)) = (scores.next(), scores.next()) else {
+                    break;
+                };
+                let with = |score: Scores| MapScore {
+                    d_c: score.d_c,
+                    within_0_05: score.within_0_05,
+                    symmetry_rank: m.symmetry.rank,
+                    symmetry_kind: m.symmetry.kind,
+                    found_by: m.symmetry.found_by,
+                    plane_error_degrees: plane_angle_degrees(&score.plane, &p.truth_plane),
+                    plane: score.plane,
+                };
+                let maps = MeshMaps {
+                    coarse: with(coarse),
+                    gmds: with(gmds),
+                    coarse_seconds: m.coarse_seconds,
+                    gmds_seconds: m.gmds_seconds,
+                    score_seconds,
+                };
                 self.done.insert(key(metric), maps);
             }
         }
@@ -429,8 +508,8 @@ impl Runner {
             .collect())
     }
 
-    /// Coarse symmetries under `metric`, the chosen symmetry's two vertex maps, scored.
-    fn maps(&self, p: &Prepared, metric: MetricKind) -> Result<MeshMaps, Table1Error> {
+    /// Coarse symmetries under `metric` and the chosen symmetry's two vertex maps.
+    fn maps(&self, p: &Prepared, metric: MetricKind) -> Result<MetricMaps, Table1Error> {
         let mesh = &p.mesh;
         let params = CoarseParams {
             metric,
@@ -534,59 +613,73 @@ impl Runner {
             .map(|&s| sources[chosen.dense_map[s as usize] as usize])
             .collect();
         let gmds_seconds = clock.elapsed().as_secs_f64();
-        let symmetry = ChosenSymmetry {
-            rank: chosen.id,
-            kind: chosen.kind.as_str(),
-            found_by: if Some(chosen.id) == triangulation {
-                "triangulation"
-            } else {
-                "search"
+        Ok(MetricMaps {
+            coarse: coarse_images,
+            gmds: dense.image_vertex,
+            symmetry: ChosenSymmetry {
+                rank: chosen.id,
+                kind: chosen.kind.as_str(),
+                found_by: if Some(chosen.id) == triangulation {
+                    "triangulation"
+                } else {
+                    "search"
+                },
             },
-        };
-        Ok(MeshMaps {
-            coarse: self.score_map(p, &coarse_images, symmetry)?,
-            gmds: self.score_map(p, &dense.image_vertex, symmetry)?,
             coarse_seconds,
             gmds_seconds,
         })
     }
 
-    /// d_C and the plane of a map given as an image vertex per cleaned vertex.
-    fn score_map(
+    /// d_C, the fraction within 0.05 and the fitted plane of each map (metric, kind, image
+    /// vertex per cleaned vertex), scored together; each map is written to the maps folder
+    /// where asked.
+    fn score_maps(
         &self,
         p: &Prepared,
-        images: &[u32],
-        symmetry: ChosenSymmetry,
-    ) -> Result<MapScore, Table1Error> {
+        maps: &[(MetricKind, &str, &[u32])],
+    ) -> Result<Vec<Scores>, Table1Error> {
         let to_input = &p.mesh.vertex_to_input;
-        let mut on_input = vec![None; p.scoring.input_vertices];
-        for (v, &w) in images.iter().enumerate() {
-            on_input[to_input[v] as usize] = Some(to_input[w as usize]);
+        let mut predicted = Vec::with_capacity(maps.len());
+        for &(metric, kind, images) in maps {
+            let mut on_input = vec![None; p.scoring.input_vertices];
+            for (v, &w) in images.iter().enumerate() {
+                on_input[to_input[v] as usize] = Some(to_input[w as usize]);
+            }
+            if let Some(dir) = &self.maps {
+                let stem = p.scoring.source.file_stem().unwrap_or_default();
+                let path = dir.join(format!("{}.{metric}.{kind}.txt", stem.to_string_lossy()));
+                // An input vertex the cleaning dropped has no image: its own index stands in.
+                write_atomically(&path, |file| {
+                    let mut out = std::io::BufWriter::new(file);
+                    for (v, image) in on_input.iter().enumerate() {
+                        writeln!(out, "{}", image.unwrap_or(v as u32))?;
+                    }
+                    out.flush()
+                })
+                .map_err(|source| Table1Error::Io { path, source })?;
+            }
+            predicted.push(PredictedMap::Vertices(on_input));
         }
-        let scored = score(
-            &p.scoring,
-            &p.truth_input,
-            &PredictedMap::Vertices(on_input),
-            &p.scoring.source,
-            &[],
-            &self.score,
-            Par::Seq,
-        )?;
-        let pairs: Vec<(u32, u32)> = images
+        let named: Vec<(&PredictedMap, &Path)> = predicted
             .iter()
-            .enumerate()
-            .map(|(v, &w)| (v as u32, w))
+            .map(|map| (map, p.scoring.source.as_path()))
             .collect();
-        let plane = fit_reflection_plane(&p.mesh.positions, &pairs)?;
-        Ok(MapScore {
-            d_c: scored.d_c,
-            within_0_05: scored.within_0_05,
-            symmetry_rank: symmetry.rank,
-            symmetry_kind: symmetry.kind,
-            found_by: symmetry.found_by,
-            plane_error_degrees: plane_angle_degrees(&plane, &p.truth_plane),
-            plane,
-        })
+        let scored = score_maps(&p.scoring, &p.truth_input, &named, &self.score, Par::Seq)?;
+        maps.iter()
+            .zip(scored)
+            .map(|(&(_, _, images), scored)| {
+                let pairs: Vec<(u32, u32)> = images
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &w)| (v as u32, w))
+                    .collect();
+                Ok(Scores {
+                    d_c: scored.d_c,
+                    within_0_05: scored.within_0_05,
+                    plane: fit_reflection_plane(&p.mesh.positions, &pairs)?,
+                })
+            })
+            .collect()
     }
 }
 
@@ -919,7 +1012,7 @@ fn run() -> Result<(), Table1Error> {
                 .unwrap_or_else(|| args.work.join("eigenbases")),
         ),
         score: ScoreParams {
-            samples: Some(args.samples),
+            samples: args.samples.0,
             ..ScoreParams::default()
         },
         diffusion: if args.times.is_empty() {
@@ -930,7 +1023,14 @@ fn run() -> Result<(), Table1Error> {
             }
         },
         done: HashMap::new(),
+        maps: args.maps.clone(),
     };
+    if let Some(dir) = &runner.maps {
+        std::fs::create_dir_all(dir).map_err(|source| Table1Error::Io {
+            path: dir.clone(),
+            source,
+        })?;
+    }
     let mut rows = Vec::new();
     for spec in &pairs {
         let clock = Instant::now();
@@ -953,7 +1053,7 @@ fn run() -> Result<(), Table1Error> {
         rows.push(row);
     }
     println!(
-        "d_C (eq. 23, geodesic error over the diameter, {} scored vertices a map). \
+        "d_C (eq. 23, geodesic error over the diameter, {} scored vertices a mesh). \
          w/o: clean mesh (SHREC'16: kid00), w/: with topology change (SHREC'16: the kid; \
          TOSCA: {} glued contact(s), max gap {}, min detour {}, seed {} or the next that finds them, shown as @sN); change = (w/ − w/o) / w/o; χ: Euler \
          characteristic w/o → w/; diffusion times {:?}.",
@@ -985,7 +1085,7 @@ fn run() -> Result<(), Table1Error> {
     print_goals(&rows, MapKind::Gmds, "gmds");
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&serde_json::json!({
-            "samples": args.samples,
+            "samples": args.samples.0,
             "seed": args.seed,
             "contacts": args.contacts,
             "max_gap": args.max_gap,

@@ -6,12 +6,14 @@
 //!   predicted image f(x): at a vertex directly, at a surface point by interpolating the
 //!   field linearly over the image face with its barycentric weights.
 //! * Diam X is the largest distance in any field solved: the largest eccentricity among the
-//!   true images of the scored vertices, a lower bound of the diameter that is close to it
-//!   when the scored vertices spread over the surface (exact up to the heat method's
-//!   accuracy with every vertex scored).
+//!   true images of the scored vertices (of every map scored together), a lower bound of the
+//!   diameter that is close to it when the scored vertices spread over the surface (exact up
+//!   to the heat method's accuracy with every vertex scored).
 //! * Cost: one field per scored vertex is one heat-method solve. By default a deterministic
 //!   subset is scored: the eligible vertices (see [`LeftOut`]) in input order, evenly
 //!   strided (every (m/n)-th), which estimates the vertex means of eq. 23 without bias.
+//!   Several maps of one mesh scored together ([`score_maps`]) solve each true partner's
+//!   field once for all of them.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -277,6 +279,159 @@ pub fn score(
     params: &ScoreParams,
     par: Par,
 ) -> Result<MeshScore, EvaluationError> {
+    // One map in, one score out.
+    let mut scores = score_together(mesh, truth, &[(map, map_path)], points, params, par)?;
+    Ok(scores.swap_remove(0))
+}
+
+/// Scores several maps of one mesh against one `truth` (each map as in [`score`], with the
+/// path naming it in errors), sharing the geodesic fields: a field from a true partner serves
+/// every map that scores a vertex with that partner, so the maps of one mesh cost the fields
+/// of one, and they share one Diam X (the largest distance in any field), so their d_C
+/// compare on one denominator.
+pub fn score_maps(
+    mesh: &ScoringMesh,
+    truth: &[Option<u32>],
+    maps: &[(&PredictedMap, &Path)],
+    params: &ScoreParams,
+    par: Par,
+) -> Result<Vec<MeshScore>, EvaluationError> {
+    score_together(mesh, truth, maps, &[], params, par)
+}
+
+/// One map's scored vertices, grouped by true partner, before the fields are solved.
+struct Pending {
+    /// Eligible vertices.
+    eligible: usize,
+    /// Why the others were left out.
+    left_out: LeftOut,
+    /// The predicted images of the scored vertices, by true partner.
+    by_source: BTreeMap<u32, Vec<[(u32, f64); 3]>>,
+    /// The named points: (true partner, predicted image) where scorable, in order.
+    points: Vec<Option<PartnerAndImage>>,
+}
+
+/// [`score`] and [`score_maps`]: every map's scored vertices and `points`, one field per
+/// distinct true partner over all maps, read by each map that needs it.
+fn score_together(
+    mesh: &ScoringMesh,
+    truth: &[Option<u32>],
+    maps: &[(&PredictedMap, &Path)],
+    points: &[u32],
+    params: &ScoreParams,
+    par: Par,
+) -> Result<Vec<MeshScore>, EvaluationError> {
+    let pending = maps
+        .iter()
+        .map(|&(map, map_path)| pending(mesh, truth, map, map_path, points, params))
+        .collect::<Result<Vec<_>, _>>()?;
+    let geodesic = HeatGeodesic::new(
+        &mesh.mesh.positions,
+        &mesh.mesh.triangles,
+        &mesh.operators,
+        &params.heat,
+        par,
+    )
+    .map_err(|source| EvaluationError::Geodesic {
+        path: mesh.source.clone(),
+        source,
+    })?;
+    // Diam X counts the fields of scored vertices only (a named point's field is solved too,
+    // but does not widen the estimate).
+    let mut sources: BTreeMap<u32, bool> = BTreeMap::new();
+    for p in &pending {
+        for &source in p.by_source.keys() {
+            sources.insert(source, true);
+        }
+        for &(source, _) in p.points.iter().flatten() {
+            sources.entry(source).or_insert(false);
+        }
+    }
+    let order: Vec<u32> = sources.keys().copied().collect();
+    let mut errors: Vec<Vec<f64>> = pending
+        .iter()
+        .map(|p| Vec::with_capacity(p.eligible))
+        .collect();
+    let mut point_errors: Vec<Vec<Option<f64>>> =
+        pending.iter().map(|p| vec![None; p.points.len()]).collect();
+    let mut diameter: f64 = 0.0;
+    for batch in order.chunks(params.fields_per_batch.max(1)) {
+        for (source, field) in batch.iter().zip(geodesic.distances(batch)) {
+            if sources[source] {
+                diameter = field.iter().copied().fold(diameter, f64::max);
+            }
+            for ((p, errors), point_errors) in
+                pending.iter().zip(&mut errors).zip(&mut point_errors)
+            {
+                for image in p.by_source.get(source).into_iter().flatten() {
+                    errors.push(read_at(&field, image));
+                }
+                for (slot, point) in point_errors.iter_mut().zip(&p.points) {
+                    if let Some((partner, image)) = point
+                        && partner == source
+                    {
+                        *slot = Some(read_at(&field, image));
+                    }
+                }
+            }
+        }
+    }
+    tracing::debug!(
+        mesh = %mesh.source.display(),
+        maps = maps.len(),
+        fields = order.len(),
+        diameter,
+        "scored"
+    );
+    Ok(pending
+        .into_iter()
+        .zip(errors.into_iter().zip(point_errors))
+        .map(|(p, (errors, point_errors))| {
+            let representatives = (!points.is_empty()).then(|| {
+                let scored: Vec<f64> = point_errors.iter().flatten().copied().collect();
+                PointScore {
+                    within_0_05: fraction_within(&scored, 0.05),
+                    within_0_1: fraction_within(&scored, 0.1),
+                    errors: point_errors,
+                }
+            });
+            let mean_error = if errors.is_empty() {
+                0.0
+            } else {
+                errors.iter().sum::<f64>() / errors.len() as f64
+            };
+            MeshScore {
+                input_vertices: mesh.input_vertices,
+                eligible: p.eligible,
+                scored: errors.len(),
+                left_out: p.left_out,
+                diameter,
+                mean_error,
+                d_c: if diameter > 0.0 {
+                    mean_error / diameter
+                } else {
+                    0.0
+                },
+                curve: princeton_curve(&errors),
+                within_0_05: fraction_within(&errors, 0.05),
+                within_0_1: fraction_within(&errors, 0.1),
+                correspondence_rate: correspondence_rate(&errors),
+                representatives,
+            }
+        })
+        .collect())
+}
+
+/// One map's eligible vertices (the rest counted by reason), the strided subset of them
+/// grouped by true partner, and the named `points`.
+fn pending(
+    mesh: &ScoringMesh,
+    truth: &[Option<u32>],
+    map: &PredictedMap,
+    map_path: &Path,
+    points: &[u32],
+    params: &ScoreParams,
+) -> Result<Pending, EvaluationError> {
     let images = mesh.images(map, map_path)?;
     let cleaned = |v: u32| mesh.input_to_cleaned.get(v as usize).copied().flatten();
     // The true partner on the cleaned mesh and the predicted image of an input vertex.
@@ -315,77 +470,10 @@ pub fn score(
     for (partner, image) in &chosen {
         by_source.entry(*partner).or_default().push(*image);
     }
-    let geodesic = HeatGeodesic::new(
-        &mesh.mesh.positions,
-        &mesh.mesh.triangles,
-        &mesh.operators,
-        &params.heat,
-        par,
-    )
-    .map_err(|source| EvaluationError::Geodesic {
-        path: mesh.source.clone(),
-        source,
-    })?;
-    let sources: Vec<u32> = by_source.keys().copied().collect();
-    let mut errors = Vec::with_capacity(chosen.len());
-    let mut diameter: f64 = 0.0;
-    for batch in sources.chunks(params.fields_per_batch.max(1)) {
-        for (source, field) in batch.iter().zip(geodesic.distances(batch)) {
-            diameter = field.iter().copied().fold(diameter, f64::max);
-            for image in &by_source[source] {
-                errors.push(read_at(&field, image));
-            }
-        }
-    }
-    let representatives = (!points.is_empty()).then(|| {
-        let pairs: Vec<Option<PartnerAndImage>> =
-            points.iter().map(|&v| pair(v as usize).ok()).collect();
-        let partners: Vec<u32> = pairs
-            .iter()
-            .flatten()
-            .map(|(partner, _)| *partner)
-            .collect();
-        // One field per scored point, in order.
-        let mut fields = geodesic.distances(&partners).into_iter();
-        let errors: Vec<Option<f64>> = pairs
-            .iter()
-            .map(|p| p.and_then(|(_, image)| Some(read_at(&fields.next()?, &image))))
-            .collect();
-        let scored: Vec<f64> = errors.iter().flatten().copied().collect();
-        PointScore {
-            within_0_05: fraction_within(&scored, 0.05),
-            within_0_1: fraction_within(&scored, 0.1),
-            errors,
-        }
-    });
-    let mean_error = if errors.is_empty() {
-        0.0
-    } else {
-        errors.iter().sum::<f64>() / errors.len() as f64
-    };
-    tracing::debug!(
-        mesh = %mesh.source.display(),
-        scored = errors.len(),
-        fields = sources.len(),
-        diameter,
-        "scored"
-    );
-    Ok(MeshScore {
-        input_vertices: mesh.input_vertices,
+    Ok(Pending {
         eligible: eligible.len(),
-        scored: errors.len(),
         left_out,
-        diameter,
-        mean_error,
-        d_c: if diameter > 0.0 {
-            mean_error / diameter
-        } else {
-            0.0
-        },
-        curve: princeton_curve(&errors),
-        within_0_05: fraction_within(&errors, 0.05),
-        within_0_1: fraction_within(&errors, 0.1),
-        correspondence_rate: correspondence_rate(&errors),
-        representatives,
+        by_source,
+        points: points.iter().map(|&v| pair(v as usize).ok()).collect(),
     })
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use diffsym_evaluation::EvaluationError;
 use diffsym_evaluation::maps::{IndexBase, PredictedMap, read_corr, read_truth};
-use diffsym_evaluation::score::{MeshScore, ScoreParams, ScoringMesh, score};
+use diffsym_evaluation::score::{MeshScore, ScoreParams, ScoringMesh, score, score_maps};
 use faer::Par;
 
 const MESH: &str = "shrec16/kid01.off";
@@ -274,4 +274,69 @@ fn named_points_are_scored_one_by_one() {
     let exact = score_points(setup.truth.clone());
     assert!(exact.errors.iter().flatten().all(|&e| e.abs() < 1e-12));
     assert_eq!((exact.within_0_05, exact.within_0_1), (1.0, 1.0));
+}
+
+/// Maps scored together share their fields and read the same d_C, curve and counts as each
+/// scored alone: the identity, the truth, and the truth with a third of the vertices sent to
+/// their neighbours' partners; a map with unmapped vertices scores its own eligible ones.
+#[test]
+fn maps_scored_together_score_as_each_alone() {
+    let Some(setup) = setup() else { return };
+    let n = setup.mesh.input_vertices as u32;
+    let identity: Vec<Option<u32>> = (0..n).map(Some).collect();
+    let shifted: Vec<Option<u32>> = (0..n as usize)
+        .map(|v| {
+            if v % 3 == 0 {
+                setup.truth[(v + 1) % n as usize].or(setup.truth[v])
+            } else {
+                setup.truth[v]
+            }
+        })
+        .collect();
+    let partial: Vec<Option<u32>> = setup
+        .truth
+        .iter()
+        .enumerate()
+        .map(|(v, &p)| if v % 5 == 0 { None } else { p })
+        .collect();
+    let maps: Vec<PredictedMap> = [identity, setup.truth.clone(), shifted, partial]
+        .into_iter()
+        .map(PredictedMap::Vertices)
+        .collect();
+    let named: Vec<(&PredictedMap, &Path)> =
+        maps.iter().map(|m| (m, Path::new("map.txt"))).collect();
+    let together = score_maps(&setup.mesh, &setup.truth, &named, &params(), Par::Seq).unwrap();
+    assert_eq!(together.len(), maps.len());
+    for (map, joint) in maps.iter().zip(&together) {
+        let alone = score(
+            &setup.mesh,
+            &setup.truth,
+            map,
+            Path::new("map.txt"),
+            &[],
+            &params(),
+            Par::Seq,
+        )
+        .unwrap();
+        println!(
+            "{MESH}: together d_C {:.6} (diameter {:.4}), alone {:.6} ({:.4})",
+            joint.d_c, joint.diameter, alone.d_c, alone.diameter
+        );
+        assert_eq!(
+            (joint.scored, joint.eligible, joint.left_out),
+            (alone.scored, alone.eligible, alone.left_out)
+        );
+        // The same vertices' errors over a diameter from more fields (the union of the maps'
+        // partners): never smaller, and here within 1 %.
+        assert!(joint.diameter >= alone.diameter);
+        assert!(joint.diameter <= alone.diameter * 1.01);
+        assert!(
+            (joint.mean_error - alone.mean_error).abs() <= 1e-12,
+            "{} {}",
+            joint.mean_error,
+            alone.mean_error
+        );
+    }
+    assert!(together[1].d_c.abs() < 1e-12);
+    assert!(together[0].d_c > 0.15 && together[2].d_c > 0.0);
 }
