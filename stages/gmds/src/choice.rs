@@ -177,6 +177,7 @@ pub fn choose_dense_maps(
             data.embedding,
             data.eigenvectors,
             data.mass,
+            data.positions,
             data.surface,
             data.sources,
             second_start.map(|map| map.image_vertex.as_slice()),

@@ -20,6 +20,7 @@ use std::time::Instant;
 
 pub mod choice;
 pub mod geodesic;
+pub mod settle;
 pub mod snap;
 pub mod spectral;
 
@@ -937,7 +938,7 @@ pub struct DenseMap {
 /// orthonormal under the lumped mass `mass`: [`spectral_polish`]), snaps it onto the
 /// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]) and
 /// places the vertices left free again with the snapped ones as evidence
-/// ([`place_free_vertices`]).
+/// ([`place_free_vertices`]), then settles them locally ([`settle::settle_free_vertices`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1031,6 +1032,7 @@ fn extend_and_polish(
         let (image_vertex, vertices, _) = place_nearer_isometry(
             eigenvectors,
             mass,
+            positions,
             surface,
             sources,
             &snap.image_vertex,
@@ -1118,13 +1120,18 @@ const SNAP_ROUNDS: usize = 3;
 /// near the true automorphism where the first snap's metric map did not, so seeds there now
 /// pass the snap's checks (measured on the 27 shared meshes and the 12 glued TOSCA copies:
 /// most of the growth in the first round, a little in the second; kid12 0.0046 → 0.0035,
-/// horse1's glued copy 0.0099 → 0.0045).
+/// horse1's glued copy 0.0099 → 0.0045). Last, the free vertices are settled locally
+/// against the vertex `positions` ([`settle::settle_free_vertices`]; measured on the 27
+/// shared meshes and the 12 glued TOSCA copies, Euclidean error over every vertex: kids'
+/// median 0.00205 → 0.00175, TOSCA's 0.00447 → 0.00425, the glued copies' 0.00538 → 0.00507,
+/// none worse).
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
 fn place_nearer_isometry(
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
+    positions: &[[f64; 3]],
     surface: &Surface,
     sources: &[u32],
     image_vertex: &[u32],
@@ -1218,7 +1225,19 @@ fn place_nearer_isometry(
         }
         placed = place_from_starts(&images, &fixed, None)?;
     }
-    Ok(placed)
+    // The free vertices settled locally ([`settle::settle_free_vertices`]); one that moves
+    // lands on its new image vertex.
+    let (mut image_vertex, mut vertices, residual) = placed;
+    let placed_images = image_vertex.clone();
+    settle::settle_free_vertices(surface, positions, &mut image_vertex, &fixed);
+    for (v, (&settled, &placed)) in image_vertex.iter().zip(&placed_images).enumerate() {
+        if settled != placed {
+            vertices[v] = surface.vertex_point(settled).ok_or_else(|| {
+                GmdsError::BadInput(format!("vertex {settled} is on no triangle"))
+            })?;
+        }
+    }
+    Ok((image_vertex, vertices, residual))
 }
 
 /// The triangulation's own reflection ([`triangulation_reflection`]) as a dense map, or
@@ -1227,8 +1246,8 @@ fn place_nearer_isometry(
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
 /// starting from the nearest reached vertex's image, with `second_start` (another map's
 /// image of every vertex) also from there, and from a functional start (as in
-/// [`place_nearer_isometry`]): the placement nearest a functional isometry
-/// ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
+/// [`place_nearer_isometry`], which also settles them against the vertex `positions`): the
+/// placement nearest a functional isometry ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
 /// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all
 /// the wrong swap, the metric start is the one further from an isometry (residual 0.65
@@ -1237,10 +1256,14 @@ fn place_nearer_isometry(
 /// on kid12: refined from these images, 0.46 of the vertices snapped again, against 0.72
 /// here). Its `samples` record the stress of its sample images in `embedding`, before and
 /// after alike, with no sweep.
+// Every argument is a different piece of one mesh's data; a struct around them would only
+// move the list.
+#[allow(clippy::too_many_arguments)]
 pub fn triangulation_dense_map(
     embedding: &DiffusionEmbedding,
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
+    positions: &[[f64; 3]],
     surface: &Surface,
     sources: &[u32],
     second_start: Option<&[u32]>,
@@ -1253,6 +1276,7 @@ pub fn triangulation_dense_map(
     let (image_vertex, vertices, functional_residual) = place_nearer_isometry(
         eigenvectors,
         mass,
+        positions,
         surface,
         sources,
         &found.image_vertex,

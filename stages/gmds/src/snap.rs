@@ -1267,6 +1267,7 @@ mod tests {
                 &embedding,
                 basis.vectors.as_ref(),
                 &operators.mass,
+                &positions,
                 &surface,
                 &sources,
                 second,
