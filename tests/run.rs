@@ -621,15 +621,15 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
 /// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
-/// ≤ 0.005 over TOSCA (measured 0.0038, largest michael2 0.0110) and ≤ 0.01 over the glued
-/// kids 01-14 (measured 0.0026), and no mesh above 0.05 (kid12 0.0046 and david1 0.0046
+/// ≤ 0.005 over TOSCA (measured 0.0032, largest michael2 0.0110) and ≤ 0.01 over the glued
+/// kids 01-14 (measured 0.0022), and no mesh above 0.05 (kid12 0.0025 and david1 0.0037
 /// through the triangulation's own reflection, where no candidate's dense map was
 /// confirmed). Then the run's ranking, from the same run: the symmetry that `summary.json`
 /// lists first after the identity is the best dense map, and it is the reflection (most of
 /// its representatives' images within 0.1·√area of their true partners) on every TOSCA mesh
-/// and every kid; of their representatives 96 % (TOSCA, 115 of 120) and 96 % (kids, 132 of
+/// and every kid; of their representatives 97 % (TOSCA, 116 of 120) and 99 % (kids, 136 of
 /// 138) lie within 0.05·√area, and ≥ 90 % of a mesh's own on 10 of the 12 TOSCA meshes (not
-/// michael1, michael2: 8 of 10) and 14 of the 15 kids (not kid04: 6 of 8).
+/// michael1, michael2: 8 of 10) and all 15 kids.
 #[test]
 fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     let Some(data) = data() else { return };
@@ -722,12 +722,12 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     assert_eq!((tosca_meshes, kid_meshes), (12, 15));
     assert_eq!(tosca_first, 12, "{tosca_lines:#?}");
     assert_eq!(kids_first, 15, "{kid_lines:#?}");
-    // The target: ≥ 90 % of those meshes' representatives (measured 0.958 and 0.957).
+    // The target: ≥ 90 % of those meshes' representatives (measured 0.967 and 0.986).
     assert!(
         tosca_pooled >= 0.9 && kids_pooled >= 0.9,
         "{tosca_pooled} {kids_pooled}"
     );
-    // Floors: the measured 10 and 14 meshes, less a margin of one.
+    // Floors: the measured 10 and 15 meshes, less a margin of one.
     assert!(tosca_accurate >= 9, "{tosca_lines:#?}");
-    assert!(kids_accurate >= 13, "{kid_lines:#?}");
+    assert!(kids_accurate >= 14, "{kid_lines:#?}");
 }

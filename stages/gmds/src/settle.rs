@@ -9,8 +9,8 @@
 //! keeps the lengths between neighbours; within two rings the chord stands for the geodesic.
 //! Why a vertex stays within two rings of where it was placed: a patch of free vertices with
 //! few anchors can otherwise slide as a whole at little cost in local stress (measured with
-//! the candidates around the current image instead: an arm of david2 slid 0.15·√area, d_C
-//! 0.0038 → 0.0063).
+//! the candidates around the current image instead: an arm of david2 slid 0.15·√area, its
+//! mean error to the true partners 0.0038 → 0.0063·√area).
 
 use crate::Surface;
 
