@@ -20,6 +20,7 @@ use std::time::Instant;
 
 pub mod choice;
 pub mod geodesic;
+pub mod islands;
 pub mod settle;
 pub mod snap;
 pub mod spectral;
@@ -938,7 +939,9 @@ pub struct DenseMap {
 /// orthonormal under the lumped mass `mass`: [`spectral_polish`]), snaps it onto the
 /// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]) and
 /// places the vertices left free again with the snapped ones as evidence
-/// ([`place_free_vertices`]), then settles them locally ([`settle::settle_free_vertices`]).
+/// ([`place_free_vertices`]), regrows the map's islands from their rims
+/// ([`islands::regrow_islands`]) and settles the free vertices locally
+/// ([`settle::settle_free_vertices`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1120,11 +1123,12 @@ const SNAP_ROUNDS: usize = 3;
 /// near the true automorphism where the first snap's metric map did not, so seeds there now
 /// pass the snap's checks (measured on the 27 shared meshes and the 12 glued TOSCA copies:
 /// most of the growth in the first round, a little in the second; kid12 0.0046 → 0.0035,
-/// horse1's glued copy 0.0099 → 0.0045). Last, the free vertices are settled locally
-/// against the vertex `positions` ([`settle::settle_free_vertices`]; measured on the 27
-/// shared meshes and the 12 glued TOSCA copies, Euclidean error over every vertex: kids'
-/// median 0.00205 → 0.00175, TOSCA's 0.00447 → 0.00425, the glued copies' 0.00538 → 0.00507,
-/// none worse).
+/// horse1's glued copy 0.0099 → 0.0045). Last, the map's islands are regrown from their
+/// rims against the vertex `positions` ([`islands::regrow_islands`]; a regrown vertex is free
+/// from then on, snapped or not), and the free vertices are settled locally
+/// ([`settle::settle_free_vertices`]; measured on the 27 shared meshes and the 12 glued TOSCA
+/// copies, Euclidean error over every vertex: kids' median 0.00205 → 0.00175, TOSCA's
+/// 0.00447 → 0.00425, the glued copies' 0.00538 → 0.00507, none worse).
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1225,10 +1229,14 @@ fn place_nearer_isometry(
         }
         placed = place_from_starts(&images, &fixed, None)?;
     }
-    // The free vertices settled locally ([`settle::settle_free_vertices`]); one that moves
-    // lands on its new image vertex.
+    // The islands regrown from their rims ([`islands::regrow_islands`]), snapped vertices
+    // too, which then are free; then the free vertices settled locally
+    // ([`settle::settle_free_vertices`]). A vertex that moves lands on its new image vertex.
     let (mut image_vertex, mut vertices, residual) = placed;
     let placed_images = image_vertex.clone();
+    for v in islands::regrow_islands(surface, positions, &mut image_vertex).vertices {
+        fixed[v as usize] = false;
+    }
     settle::settle_free_vertices(surface, positions, &mut image_vertex, &fixed);
     for (v, (&settled, &placed)) in image_vertex.iter().zip(&placed_images).enumerate() {
         if settled != placed {
@@ -1246,7 +1254,7 @@ fn place_nearer_isometry(
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
 /// starting from the nearest reached vertex's image, with `second_start` (another map's
 /// image of every vertex) also from there, and from a functional start (as in
-/// [`place_nearer_isometry`], which also settles them against the vertex `positions`): the
+/// [`place_nearer_isometry`], which also regrows the islands and settles the free vertices against the vertex `positions`): the
 /// placement nearest a functional isometry ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
 /// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all

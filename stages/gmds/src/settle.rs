@@ -83,7 +83,7 @@ pub fn settle_free_vertices(
 }
 
 /// Every vertex's second ring (the vertices within two edges, itself left out), flat.
-struct SecondRings {
+pub(crate) struct SecondRings {
     /// Where each vertex's ring starts in `vertices` (n + 1 entries).
     starts: Vec<usize>,
     /// The rings, one after another, each sorted.
@@ -91,7 +91,7 @@ struct SecondRings {
 }
 
 impl SecondRings {
-    fn new(surface: &Surface, n: usize) -> Self {
+    pub(crate) fn new(surface: &Surface, n: usize) -> Self {
         let mut starts = Vec::with_capacity(n + 1);
         let mut vertices = Vec::with_capacity(n * 20);
         starts.push(0);
@@ -111,7 +111,7 @@ impl SecondRings {
         Self { starts, vertices }
     }
 
-    fn of(&self, v: u32) -> &[u32] {
+    pub(crate) fn of(&self, v: u32) -> &[u32] {
         let v = v as usize;
         &self.vertices[self.starts[v]..self.starts[v + 1]]
     }
