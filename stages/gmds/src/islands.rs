@@ -86,7 +86,7 @@ pub fn regrow_islands(
     };
     let rings = SecondRings::new(surface, n);
     let mut anchored: Vec<bool> = pieces.label.iter().map(|&piece| piece == body).collect();
-    let mut pending: Vec<Vec<u32>> = pieces
+    let mut islands: Vec<Vec<u32>> = pieces
         .members()
         .into_iter()
         .enumerate()
@@ -95,7 +95,23 @@ pub fn regrow_islands(
         })
         .map(|(_, members)| members)
         .collect();
-    pending.sort_by_key(|members| (Reverse(members.len()), members[0]));
+    islands.sort_by_key(|members| (Reverse(members.len()), members[0]));
+    let mut island_of = vec![u32::MAX; n];
+    for (i, members) in islands.iter().enumerate() {
+        for &v in members {
+            island_of[v as usize] = i as u32;
+        }
+    }
+    // The islands next to an anchored vertex, the first in `islands`' order (larger first)
+    // on top; an island joins once, when it first touches an anchored vertex.
+    let mut queued = vec![false; islands.len()];
+    let mut ready: BinaryHeap<Reverse<u32>> = BinaryHeap::new();
+    for (i, members) in islands.iter().enumerate() {
+        if members.iter().any(|&v| touches(&neighbours, &anchored, v)) {
+            queued[i] = true;
+            ready.push(Reverse(i as u32));
+        }
+    }
     // The local stress of v under `map`: the settle's, over v's whole second ring.
     let stress_of = |map: &[u32], v: u32| -> f64 {
         rings
@@ -107,12 +123,8 @@ pub fn regrow_islands(
     let mut trial = image_vertex.to_vec();
     let mut done = Regrown::default();
     let mut candidates: Vec<u32> = Vec::new();
-    loop {
-        let ready = pending
-            .iter()
-            .position(|island| island.iter().any(|&v| touches(&neighbours, &anchored, v)));
-        let Some(next) = ready else { break };
-        let island = pending.remove(next);
+    while let Some(Reverse(next)) = ready.pop() {
+        let island = std::mem::take(&mut islands[next as usize]);
         let before: f64 = island.iter().map(|&v| stress_of(image_vertex, v)).sum();
         // Inwards from the rim: the vertex with the most anchored neighbours first.
         let anchored_around = |anchored: &[bool], v: u32| {
@@ -170,6 +182,13 @@ pub fn regrow_islands(
             }
             done.islands += 1;
             done.vertices.extend_from_slice(&island);
+            for &w in island.iter().flat_map(|&v| &neighbours[v as usize]) {
+                let j = island_of[w as usize];
+                if j != u32::MAX && !queued[j as usize] {
+                    queued[j as usize] = true;
+                    ready.push(Reverse(j));
+                }
+            }
         } else {
             for &v in &island {
                 trial[v as usize] = image_vertex[v as usize];
