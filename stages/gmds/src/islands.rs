@@ -302,22 +302,7 @@ impl Pieces {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A flat grid of `side` × `side` vertices, unit spacing, two triangles a cell.
-    fn grid(side: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
-        let positions = (0..side * side)
-            .map(|i| [(i % side) as f64, (i / side) as f64, 0.0])
-            .collect();
-        let mut triangles = Vec::new();
-        for y in 0..side - 1 {
-            for x in 0..side - 1 {
-                let v = y * side + x;
-                triangles.push([v, v + 1, v + side + 1]);
-                triangles.push([v, v + side + 1, v + side]);
-            }
-        }
-        (positions, triangles)
-    }
+    use crate::settle::tests::grid;
 
     /// The mirror x ↦ side − 1 − x of a `side`-grid.
     fn mirror(side: u32) -> Vec<u32> {

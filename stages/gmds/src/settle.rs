@@ -118,11 +118,11 @@ impl SecondRings {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A flat grid of `side` × `side` vertices, unit spacing, two triangles a cell.
-    fn grid(side: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+    pub(crate) fn grid(side: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
         let positions = (0..side * side)
             .map(|i| [(i % side) as f64, (i / side) as f64, 0.0])
             .collect();
