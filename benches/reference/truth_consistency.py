@@ -15,21 +15,19 @@ the tests.
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.dont_write_bytecode = True  # no __pycache__ in the source tree
+from heat_vs_exact import read_off  # noqa: E402
+from pyfm_symmetry import default_data  # noqa: E402
+
 TOSCA = ["cat0", "cat1", "cat2", "cat3", "centaur1", "centaur2", "david1", "david2",
          "horse1", "horse2", "michael1", "michael2"]
-
-
-def read_off(path):
-    """Vertices (n x 3) and triangles (m x 3, 0-based) of an OFF file."""
-    lines = [l for l in open(path) if l.strip() and not l.startswith("#")]
-    n, m, _ = map(int, lines[1].split()[:3])
-    vertices = np.array([[float(x) for x in l.split()[:3]] for l in lines[2:2 + n]])
-    triangles = np.array([[int(x) for x in l.split()[1:4]] for l in lines[2 + n:2 + n + m]])
-    return vertices, triangles
 
 
 def measures(vertices, triangles, image):
@@ -57,8 +55,8 @@ def run_map(run, name, triangles):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("meshes", nargs="*", default=TOSCA)
-    parser.add_argument("--data", type=Path,
-                        default=Path(os.environ.get("DIFFSYM_DATA", "../shared/data")))
+    parser.add_argument("--data", type=Path, default=Path(default_data()),
+                        help="the shared data folder (default: $DIFFSYM_DATA, else ../shared/data beside the repository)")
     parser.add_argument("--run", type=Path, help="a `diffsym run` results folder")
     args = parser.parse_args()
     print(f"{'mesh':10} {'truth |s(s(v))-v|':>18} {'>0.02':>6} {'edges':>6} {'invol':>6}"
