@@ -16,7 +16,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::Surface;
-use crate::settle::SecondRings;
+use crate::settle::{SecondRings, chord};
 
 /// An edge is torn where its ends' images lie further apart than this many times the edge's
 /// length plus the mesh's median edge length. The added median lets images a ring or two off
@@ -68,10 +68,7 @@ pub fn regrow_islands(
     if n == 0 || positions.len() != n || image_vertex.iter().any(|&w| w as usize >= n) {
         return Regrown::default();
     }
-    let chord = |a: u32, b: u32| {
-        let (p, q) = (positions[a as usize], positions[b as usize]);
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-    };
+    let chord = |a: u32, b: u32| chord(positions, a, b);
     let neighbours: Vec<Vec<u32>> = (0..n as u32)
         .map(|v| {
             let mut ring: Vec<u32> = surface.neighbours(v).filter(|&u| u != v).collect();
@@ -120,6 +117,12 @@ pub fn regrow_islands(
             .map(|&u| (chord(map[v as usize], map[u as usize]) - chord(v, u)).powi(2))
             .sum()
     };
+    let anchored_around = |anchored: &[bool], v: u32| {
+        neighbours[v as usize]
+            .iter()
+            .filter(|&&u| anchored[u as usize])
+            .count()
+    };
     let mut trial = image_vertex.to_vec();
     let mut done = Regrown::default();
     let mut candidates: Vec<u32> = Vec::new();
@@ -127,12 +130,6 @@ pub fn regrow_islands(
         let island = std::mem::take(&mut islands[next as usize]);
         let before: f64 = island.iter().map(|&v| stress_of(image_vertex, v)).sum();
         // Inwards from the rim: the vertex with the most anchored neighbours first.
-        let anchored_around = |anchored: &[bool], v: u32| {
-            neighbours[v as usize]
-                .iter()
-                .filter(|&&u| anchored[u as usize])
-                .count()
-        };
         let mut queue: BinaryHeap<(usize, Reverse<u32>)> = island
             .iter()
             .filter(|&&v| touches(&neighbours, &anchored, v))
@@ -176,7 +173,8 @@ pub fn regrow_islands(
             }
         }
         let after: f64 = island.iter().map(|&v| stress_of(&trial, v)).sum();
-        if after * REGROW_GAIN < before {
+        let kept = after * REGROW_GAIN < before;
+        if kept {
             for &v in &island {
                 image_vertex[v as usize] = trial[v as usize];
             }
@@ -200,7 +198,7 @@ pub fn regrow_islands(
             vertices = island.len(),
             before,
             after,
-            kept = after * REGROW_GAIN < before,
+            kept,
             "island regrown"
         );
     }

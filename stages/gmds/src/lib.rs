@@ -1254,8 +1254,9 @@ fn place_nearer_isometry(
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
 /// starting from the nearest reached vertex's image, with `second_start` (another map's
 /// image of every vertex) also from there, and from a functional start (as in
-/// [`place_nearer_isometry`], which also regrows the islands and settles the free vertices against the vertex `positions`): the
-/// placement nearest a functional isometry ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
+/// [`place_nearer_isometry`], which also regrows the islands and settles the free vertices
+/// against the vertex `positions`): the placement nearest a functional isometry
+/// ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored
 /// d_C 0.080, against 0.0074 from the best metric map; on kid12, whose metric maps are all
 /// the wrong swap, the metric start is the one further from an isometry (residual 0.65

@@ -35,10 +35,7 @@ pub fn settle_free_vertices(
         return 0;
     }
     let rings = SecondRings::new(surface, n);
-    let chord = |a: u32, b: u32| {
-        let (p, q) = (positions[a as usize], positions[b as usize]);
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-    };
+    let chord = |a: u32, b: u32| chord(positions, a, b);
     let free: Vec<u32> = (0..n as u32).filter(|&v| !fixed[v as usize]).collect();
     let placed = image_vertex.to_vec();
     let mut lengths: Vec<f64> = Vec::new();
@@ -80,6 +77,13 @@ pub fn settle_free_vertices(
     }
     tracing::debug!(free = free.len(), moves, "free vertices settled");
     moves
+}
+
+/// The straight distance between vertices `a` and `b` at `positions`: within two rings it
+/// stands for the geodesic one.
+pub(crate) fn chord(positions: &[[f64; 3]], a: u32, b: u32) -> f64 {
+    let (p, q) = (positions[a as usize], positions[b as usize]);
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
 }
 
 /// Every vertex's second ring (the vertices within two edges, itself left out), flat.
