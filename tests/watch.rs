@@ -366,6 +366,11 @@ fn a_kill_9_and_restart_finish_every_file_exactly_once_and_sigterm_drains() {
     assert!(leftovers.is_empty(), "half-written files: {leftovers:?}");
 }
 
+/// Seconds the soak's 400 meshes may take: a bound against a stall, not a benchmark.
+/// Measured: 40 s before the search's sign-flip seeds, 59 s with them on a quiet 2-core
+/// machine, 65 s beside another job, 120 s beside two (a release build and a table-1 run).
+const SOAK_STALL_SECONDS: u64 = 300;
+
 #[test]
 fn a_soak_of_hundreds_of_tiny_meshes_keeps_memory_flat() {
     let tmp = tempfile::tempdir().unwrap();
@@ -396,14 +401,16 @@ fn a_soak_of_hundreds_of_tiny_meshes_keeps_memory_flat() {
     drop_meshes(0..100);
     wait_until(
         "the first 100 are finished",
-        Duration::from_secs(60),
+        Duration::from_secs(SOAK_STALL_SECONDS),
         || finished(&out) == (100, 0),
     );
     let rss_start = daemon.rss_kib();
     drop_meshes(100..400);
-    wait_until("all 400 are finished", Duration::from_secs(120), || {
-        finished(&out) == (400, 0)
-    });
+    wait_until(
+        "all 400 are finished",
+        Duration::from_secs(SOAK_STALL_SECONDS),
+        || finished(&out) == (400, 0),
+    );
     let rss_end = daemon.rss_kib();
     let seconds = start.elapsed().as_secs_f64();
     println!(
@@ -419,8 +426,9 @@ fn a_soak_of_hundreds_of_tiny_meshes_keeps_memory_flat() {
         rss_end <= rss_start + 16 * 1024,
         "RSS grew from {rss_start} to {rss_end} KiB over 300 meshes"
     );
-    // Measured: 40 s before the search's sign-flip seeds, 59 s with them on a quiet 2-core
-    // machine (65 s beside another job): a bound against a stall, not a benchmark.
-    assert!(seconds <= 120.0, "soak took {seconds:.1} s");
+    assert!(
+        seconds <= SOAK_STALL_SECONDS as f64,
+        "soak took {seconds:.1} s"
+    );
     assert!(daemon.terminate().success());
 }
