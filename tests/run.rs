@@ -731,3 +731,66 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     assert!(tosca_accurate >= 9, "{tosca_lines:#?}");
     assert!(kids_accurate >= 14, "{kid_lines:#?}");
 }
+
+/// A mesh whose halves are triangulated differently has no symmetry of its triangulation to
+/// snap onto, so its dense map is the spectral one throughout: kid00 with one side
+/// re-triangulated by `diffsym perturb` (edge splits and in-plane flips, positions kept),
+/// scored against the carried-over truth on every vertex. Measured: d_C 0.00078, every
+/// vertex within 0.05·√area; 0.00155 (0.996) with each vertex walking only from its own
+/// image ([`diffsym_gmds::polish_from_neighbours`]).
+#[test]
+fn a_null_pose_triangulated_differently_on_one_side_keeps_an_accurate_spectral_map() {
+    let Some(data) = data() else { return };
+    let work = tempfile::tempdir().unwrap();
+    let mesh = work.path().join("kid00_retriangulated.off");
+    let output = diffsym()
+        .arg("perturb")
+        .arg(data.join("shrec16/kid00.off"))
+        .arg("--out")
+        .arg(&mesh)
+        .args([
+            "--contacts",
+            "0",
+            "--retriangulate",
+            "--seed",
+            "1",
+            "--truth",
+        ])
+        .arg(data.join("shrec16/kid00_sym.txt"))
+        .output()
+        .unwrap();
+    assert_succeeded(&output);
+    let out = work.path().join("out");
+    let output = diffsym()
+        .arg("run")
+        .arg(&mesh)
+        .arg("--out")
+        .arg(&out)
+        .arg("--no-cache")
+        .output()
+        .unwrap();
+    assert_succeeded(&output);
+    let dir = out.join("kid00_retriangulated.off");
+    let summary = read_summary(&dir);
+    let best = summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == summary["best"])
+        .expect("a best symmetry");
+    assert_eq!(best["gmds"]["snapped"].as_f64(), Some(0.0), "{best}");
+    let eval = diffsym()
+        .args(["eval", "--json", "--samples", "all", "--mesh"])
+        .arg(&mesh)
+        .arg("--map")
+        .arg(dir.join("best.corr"))
+        .arg("--truth")
+        .arg(work.path().join("kid00_retriangulated_sym.txt"))
+        .output()
+        .unwrap();
+    assert_succeeded(&eval);
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let d_c = scored["meshes"][0]["score"]["d_c"].as_f64().unwrap();
+    eprintln!("kid00 re-triangulated on one side: d_C {d_c:.5}");
+    assert!(d_c < 0.0012, "d_C {d_c}: {scored}");
+}

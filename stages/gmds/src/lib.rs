@@ -29,7 +29,8 @@ pub use choice::{Chosen, MeshData, Selection, choose_dense_maps};
 pub use geodesic::{GeodesicSamples, refine_geodesic};
 pub use snap::{Snapped, snap_to_triangulation, triangulation_reflection};
 pub use spectral::{
-    SpectralMap, SpectralParams, functional_start, place_free_vertices, spectral_polish,
+    NEIGHBOUR_ROUNDS, SpectralMap, SpectralParams, functional_start, place_free_vertices,
+    polish_from_neighbours, spectral_polish,
 };
 
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
@@ -941,7 +942,9 @@ pub struct DenseMap {
 /// places the vertices left free again with the snapped ones as evidence
 /// ([`place_free_vertices`]), regrows the map's islands from their rims
 /// ([`islands::regrow_islands`]) and settles the free vertices locally
-/// ([`settle::settle_free_vertices`]).
+/// ([`settle::settle_free_vertices`]); where nothing snaps (a mesh whose halves are
+/// triangulated differently, as every scan is) it polishes the map further with each
+/// vertex walking from its neighbours' images too ([`polish_from_neighbours`]).
 // Every argument is a different piece of one mesh's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1045,7 +1048,15 @@ fn extend_and_polish(
         )?;
         (image_vertex, vertices)
     } else {
-        (snap.image_vertex, polished.vertices)
+        let again = polish_from_neighbours(
+            eigenvectors,
+            mass,
+            surface,
+            &polished.image_vertex,
+            NEIGHBOUR_ROUNDS,
+            par,
+        )?;
+        (again.image_vertex, again.vertices)
     };
     let snap_seconds = clock.elapsed().as_secs_f64();
     let involution = involution_fraction(surface, &image_vertex);

@@ -209,11 +209,87 @@ pub fn spectral_polish(
     })
 }
 
+/// Rounds of [`polish_from_neighbours`] where the snap found no symmetry of the
+/// triangulation. Measured (`diffsym run`, Euclidean error to the true partners over √area,
+/// every vertex) on TOSCA centaur1 and on `diffsym perturb --retriangulate` copies of cat0,
+/// centaur1, david2 and kid00: 4 rounds took the median from 0.0103 to 0.0092 (cat0's copy
+/// 0.0057 → 0.0018, kid00's 0.0014 → 0.0006), 8 rounds a little further on three of them
+/// (cat0's copy 0.0016), for about 0.5 s on centaur1's 15,768 vertices.
+pub const NEIGHBOUR_ROUNDS: usize = 8;
+
+/// ZoomOut's step at the whole basis (C fitted on every vertex, as in [`spectral_polish`]'s
+/// vertex rounds), each vertex walking downhill from the best of its own image and its
+/// neighbours' images (the nearest Φ(v) C in the basis): a walk from its own image alone stops
+/// in the first local minimum, and a neighbour whose walk found the right basin hands it on.
+/// `rounds` times, vertices in index order, each seeing the images its neighbours took before
+/// it in the same round.
+pub fn polish_from_neighbours(
+    vectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    initial: &[u32],
+    rounds: usize,
+    par: Par,
+) -> Result<SpectralMap, GmdsError> {
+    let clock = Instant::now();
+    let (n, k) = (vectors.nrows(), vectors.ncols());
+    check_partial_map(n, mass, initial, &vec![false; n], &[])?;
+    let rows = Rows::new(vectors);
+    let mut image_vertex = initial.to_vec();
+    let mut target = vec![0.0; k];
+    let mut all_targets = Mat::<f64>::zeros(n, k);
+    let mut moved = 0;
+    for _ in 0..rounds {
+        let map = fit_on_vertices(vectors, mass, &rows, &image_vertex, par)?;
+        matmul(
+            all_targets.as_mut(),
+            Accum::Replace,
+            vectors,
+            map.as_ref(),
+            1.0,
+            par,
+        );
+        for v in 0..n {
+            load_row(&mut target, &all_targets, v);
+            let image = descend_from_neighbours(&rows, surface, &target, &image_vertex, v as u32);
+            if image != image_vertex[v] {
+                moved += 1;
+            }
+            image_vertex[v] = image;
+        }
+    }
+    let mut vertices = Vec::with_capacity(n);
+    for (v, &vertex) in image_vertex.iter().enumerate() {
+        load_row(&mut target, &all_targets, v);
+        vertices.push(
+            closest_point(&rows, surface, &target, vertex)
+                .or_else(|| surface.vertex_point(vertex))
+                .ok_or_else(|| GmdsError::BadInput(format!("vertex {vertex} is on no triangle")))?,
+        );
+    }
+    let seconds = clock.elapsed().as_secs_f64();
+    tracing::debug!(
+        basis = k,
+        rounds,
+        moved,
+        seconds,
+        "polish from the neighbours' images"
+    );
+    Ok(SpectralMap {
+        vertices,
+        image_vertex,
+        rounds,
+        seconds,
+    })
+}
+
 /// Places again the vertices of `image_vertex` not `fixed`, after the snap: C is fitted on
 /// every vertex (ZoomOut's step, as in [`spectral_polish`]'s vertex rounds), the fixed ones
-/// exact, and each free vertex walks downhill from its image to the place nearest Φ(v) C;
-/// `params.free_rounds` times. With `second_start` (another map's image of every vertex),
-/// the free vertices start from their images there instead.
+/// exact, and each free vertex walks downhill to the place nearest Φ(v) C from the best of
+/// its own image and its neighbours' (as in [`polish_from_neighbours`]: a fixed neighbour's
+/// exact image lies beside the free vertex's true one); `params.free_rounds` times. With
+/// `second_start` (another map's image of every vertex), the free vertices start from their
+/// images there instead.
 /// Returns every vertex's image as a vertex and as a surface point (the fixed ones at their
 /// vertex).
 // Every argument is a different piece of one map's data; a struct around them would only
@@ -257,7 +333,7 @@ pub fn place_free_vertices(
         );
         for v in (0..n).filter(|&v| !fixed[v]) {
             load_row(&mut target, &targets, v);
-            images[v] = descend(&rows, surface, &target, images[v]).0;
+            images[v] = descend_from_neighbours(&rows, surface, &target, &images, v as u32);
         }
     }
     let mut points = Vec::with_capacity(n);
@@ -461,6 +537,27 @@ fn better_start(rows: &Rows, target: &[f64], a: u32, b: u32) -> u32 {
     } else {
         a
     }
+}
+
+/// [`descend`] from the best of `v`'s own image and its neighbours' images in `images`.
+fn descend_from_neighbours(
+    rows: &Rows,
+    surface: &Surface,
+    target: &[f64],
+    images: &[u32],
+    v: u32,
+) -> u32 {
+    let mut start = images[v as usize];
+    let mut best = rows.squared_distance(start, target);
+    for u in surface.neighbours(v) {
+        let candidate = images[u as usize];
+        let d = rows.squared_distance(candidate, target);
+        if d < best {
+            best = d;
+            start = candidate;
+        }
+    }
+    descend(rows, surface, target, start).0
 }
 
 /// Most steps of one downhill walk: far more than any walk needs from a start a few rings

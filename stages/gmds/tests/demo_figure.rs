@@ -673,37 +673,14 @@ fn exact_free(s: &Setup, fixed: &[bool], images: &[u32]) -> f64 {
     free.iter().filter(|&&v| images[v] == s.mirror[v]).count() as f64 / free.len() as f64
 }
 
-#[test]
-fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
-    let s = setup();
-    let n = s.positions.len();
-    // Fixed as before; each free vertex starts where it is, far from its mirror image, and
-    // the second start (another map) sends it right.
-    let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
-    let stranded = stranded(&s, &fixed);
-    let place = |second: Option<&[u32]>| place_free(&s, &stranded, &fixed, second);
-    let exact = |images: &[u32]| exact_free(&s, &fixed, images);
-    let own = exact(&place(None).unwrap().0);
-    let second = exact(&place(Some(&s.mirror)).unwrap().0);
-    eprintln!("free vertices exact: from their own starts {own:.3}, from the second {second:.3}");
-    // Measured: 0.356 from their own starts, 1.000 from the second.
-    assert!(own < 0.9, "{own}");
-    assert!(second > 0.99, "{second}");
-    // A second start of the wrong length is an error, not a panic.
-    assert!(place(Some(&s.mirror[..n - 1])).is_err());
-}
-
-#[test]
-fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
-    let s = setup();
+/// Fixed flags with a whole region free (the quarter of the figure nearest the vertex
+/// farthest from its mirror image), as a glued contact leaves a limb.
+fn region_free(s: &Setup) -> Vec<bool> {
     let n = s.positions.len();
     let distance = |a: usize, b: usize| {
         let (p, q) = (s.positions[a], s.positions[b]);
         ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
     };
-    // A whole region (the quarter of the figure nearest the vertex farthest from its mirror
-    // image) left on itself, as a glued contact leaves a limb: a map wrong there by a
-    // reflection, exact everywhere else.
     let far = (0..n)
         .max_by(|&a, &b| {
             distance(a, s.mirror[a] as usize).total_cmp(&distance(b, s.mirror[b] as usize))
@@ -715,6 +692,102 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
     for &v in &by_distance[..n / 4] {
         fixed[v] = false;
     }
+    fixed
+}
+
+#[test]
+fn the_neighbours_images_carry_the_fixed_part_to_scattered_free_vertices() {
+    let s = setup();
+    let n = s.positions.len();
+    // Fixed as before; each free vertex starts where it is, far from its mirror image, but
+    // its fixed neighbours' images lie beside its own.
+    let fixed: Vec<bool> = (0..n).map(|v| v % 3 != 0).collect();
+    let stranded = stranded(&s, &fixed);
+    let exact = exact_free(
+        &s,
+        &fixed,
+        &place_free(&s, &stranded, &fixed, None).unwrap().0,
+    );
+    eprintln!("scattered free vertices exact from their own starts: {exact:.3}");
+    // Measured: 1.000 (0.356 when each walked from its own image only).
+    assert!(exact > 0.99, "{exact}");
+}
+
+#[test]
+fn the_polish_from_the_neighbours_images_mends_a_region_left_on_itself() {
+    let s = setup();
+    let n = s.positions.len();
+    // No vertex fixed: the mirror, but a whole region left on itself.
+    let region = region_free(&s);
+    let stranded = stranded(&s, &region);
+    let exact_in_region = |images: &[u32]| exact_free(&s, &region, images);
+    let polish = |images: &[u32], rounds: usize| {
+        diffsym_gmds::polish_from_neighbours(
+            s.eigenvectors.as_ref(),
+            &s.mass,
+            &s.surface,
+            images,
+            rounds,
+            Par::Seq,
+        )
+    };
+    let plain = diffsym_gmds::spectral_polish(
+        s.eigenvectors.as_ref(),
+        &s.mass,
+        &s.surface,
+        &s.sources,
+        &stranded,
+        &Default::default(),
+        Par::Seq,
+    )
+    .unwrap();
+    let mended = polish(&stranded, diffsym_gmds::NEIGHBOUR_ROUNDS).unwrap();
+    assert_eq!(mended.vertices.len(), n);
+    on_surface(&s, &mended.vertices);
+    let (before, after) = (
+        exact_in_region(&plain.image_vertex),
+        exact_in_region(&mended.image_vertex),
+    );
+    let vertices: Vec<u32> = (0..n as u32).collect();
+    let error = point_error(&s, &vertices, &mended.vertices);
+    eprintln!(
+        "region exact: spectral polish {before:.3}, from the neighbours' images {after:.3}; mirror error {error:.4} sqrt(area)"
+    );
+    assert!(after > 0.99, "{after}");
+    assert!(after > before, "{after} against {before}");
+    assert!(error < 0.001, "{error}");
+    // The mirror is a fixed point, and a map of the wrong size is an error, not a panic.
+    let again = polish(&s.mirror, 2).unwrap();
+    assert_eq!(again.image_vertex, s.mirror);
+    assert!(polish(&s.mirror[..n - 1], 2).is_err());
+}
+
+#[test]
+fn a_second_start_places_free_vertices_that_their_own_starts_cannot_reach() {
+    let s = setup();
+    let n = s.positions.len();
+    // A whole region free and left on itself; the second start (another map) sends it right.
+    let fixed = region_free(&s);
+    let stranded = stranded(&s, &fixed);
+    let place = |second: Option<&[u32]>| place_free(&s, &stranded, &fixed, second);
+    let exact = |images: &[u32]| exact_free(&s, &fixed, images);
+    let own = exact(&place(None).unwrap().0);
+    let second = exact(&place(Some(&s.mirror)).unwrap().0);
+    eprintln!("region vertices exact: from their own starts {own:.3}, from the second {second:.3}");
+    // Measured: 0.547 from their own starts, 1.000 from the second.
+    assert!(own < 0.9, "{own}");
+    assert!(second > 0.99, "{second}");
+    // A second start of the wrong length is an error, not a panic.
+    assert!(place(Some(&s.mirror[..n - 1])).is_err());
+}
+
+#[test]
+fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
+    let s = setup();
+    let n = s.positions.len();
+    // A whole region free and left on itself: a map wrong there by a reflection, exact
+    // everywhere else.
+    let fixed = region_free(&s);
     let stranded = stranded(&s, &fixed);
     let exact = |images: &[u32]| exact_free(&s, &fixed, images);
     let place = |start: Option<&[u32]>| place_free(&s, &stranded, &fixed, start).unwrap().0;
@@ -739,7 +812,9 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
     eprintln!(
         "region vertices exact: from their own images {own:.3}; the functional start {started:.3}, placed from it {placed:.3}"
     );
-    assert!(own < 0.5, "{own}");
+    // Measured: 0.547 from their own images (their neighbours' carry the rim inwards),
+    // 0.998 the functional start, 1.000 placed from it.
+    assert!(own < 0.6, "{own}");
     assert!(placed > 0.95, "{placed}");
     // The fixed vertices keep their images.
     assert!(
