@@ -440,12 +440,7 @@ fn a_geodesic_run_refines_in_the_geodesic_metric_and_finds_the_null_pose_reflect
         .unwrap();
     assert_succeeded(&output);
     let summary = read_summary(&out.path().join("kid00.off"));
-    let best = summary["symmetries"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == summary["best"])
-        .expect("a best symmetry");
+    let best = best_symmetry(&summary);
     assert_eq!(best["kind"], "reflection");
     // The stress is measured in the run's metric: GMDS lowered it in geodesics.
     let gmds = &best["gmds"];
@@ -590,12 +585,7 @@ fn a_tosca_null_poses_reflection_plane_is_within_5_degrees_of_the_truths() {
         summary["ground_truth"].as_str().map(PathBuf::from),
         Some(data.join("tosca/cat.sym"))
     );
-    let best = summary["symmetries"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == summary["best"])
-        .unwrap();
+    let best = best_symmetry(&summary);
     assert_eq!(best["kind"], "reflection");
     // The plane of the dense map's pairs against the plane of the same vertices paired by
     // the truth (measured at k = 50: 0.05° to 0.27° as GMDS changed).
@@ -612,6 +602,16 @@ fn assert_succeeded(output: &std::process::Output) {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
+}
+
+/// The symmetry a `summary.json` names best.
+fn best_symmetry(summary: &serde_json::Value) -> &serde_json::Value {
+    summary["symmetries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == summary["best"])
+        .expect("a best symmetry")
 }
 
 /// The `summary.json` of one mesh's result folder.
@@ -773,12 +773,7 @@ fn a_null_pose_triangulated_differently_on_one_side_keeps_an_accurate_spectral_m
     assert_succeeded(&output);
     let dir = out.join("kid00_retriangulated.off");
     let summary = read_summary(&dir);
-    let best = summary["symmetries"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == summary["best"])
-        .expect("a best symmetry");
+    let best = best_symmetry(&summary);
     assert_eq!(best["gmds"]["snapped"].as_f64(), Some(0.0), "{best}");
     let eval = diffsym()
         .args(["eval", "--json", "--samples", "all", "--mesh"])

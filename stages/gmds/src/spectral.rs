@@ -190,15 +190,7 @@ pub fn spectral_polish(
             *image = descend(&rows, surface, &target, *image).0;
         }
     }
-    let mut vertices = Vec::with_capacity(n);
-    for (v, &vertex) in image_vertex.iter().enumerate() {
-        load_row(&mut target, &all_targets, v);
-        vertices.push(
-            closest_point(&rows, surface, &target, vertex)
-                .or_else(|| surface.vertex_point(vertex))
-                .ok_or_else(|| GmdsError::BadInput(format!("vertex {vertex} is on no triangle")))?,
-        );
-    }
+    let vertices = nearest_points(&rows, surface, &all_targets, &image_vertex)?;
     let seconds = clock.elapsed().as_secs_f64();
     tracing::debug!(basis = k, rounds, seconds, "spectral polish");
     Ok(SpectralMap {
@@ -258,15 +250,7 @@ pub fn polish_from_neighbours(
             image_vertex[v] = image;
         }
     }
-    let mut vertices = Vec::with_capacity(n);
-    for (v, &vertex) in image_vertex.iter().enumerate() {
-        load_row(&mut target, &all_targets, v);
-        vertices.push(
-            closest_point(&rows, surface, &target, vertex)
-                .or_else(|| surface.vertex_point(vertex))
-                .ok_or_else(|| GmdsError::BadInput(format!("vertex {vertex} is on no triangle")))?,
-        );
-    }
+    let vertices = nearest_points(&rows, surface, &all_targets, &image_vertex)?;
     let seconds = clock.elapsed().as_secs_f64();
     tracing::debug!(
         basis = k,
@@ -537,6 +521,27 @@ fn better_start(rows: &Rows, target: &[f64], a: u32, b: u32) -> u32 {
     } else {
         a
     }
+}
+
+/// Every vertex's image as the surface point nearest its row of `targets` in the basis,
+/// searched around its image vertex (that vertex where no point is found).
+fn nearest_points(
+    rows: &Rows,
+    surface: &Surface,
+    targets: &Mat<f64>,
+    image_vertex: &[u32],
+) -> Result<Vec<SurfacePoint>, GmdsError> {
+    let mut target = vec![0.0; targets.ncols()];
+    image_vertex
+        .iter()
+        .enumerate()
+        .map(|(v, &vertex)| {
+            load_row(&mut target, targets, v);
+            closest_point(rows, surface, &target, vertex)
+                .or_else(|| surface.vertex_point(vertex))
+                .ok_or_else(|| GmdsError::BadInput(format!("vertex {vertex} is on no triangle")))
+        })
+        .collect()
 }
 
 /// [`descend`] from the best of `v`'s own image and its neighbours' images in `images`.
