@@ -1003,7 +1003,10 @@ fn extend_and_polish(
     let extended = extend(&first.images)?;
     let extension_seconds = clock.elapsed().as_secs_f64();
     let samples = first;
-    let polished = spectral_polish(
+    // The image vertices only: the snap's placements, or the polish from the neighbours'
+    // images where nothing snaps, give every vertex its surface point.
+    let clock = Instant::now();
+    let polished = spectral::polish_image_vertices(
         eigenvectors,
         mass,
         surface,
@@ -1012,6 +1015,7 @@ fn extend_and_polish(
         &SpectralParams::default(),
         par,
     )?;
+    let polish_seconds = clock.elapsed().as_secs_f64();
     // The residual of the metric map, before the snap: it ranks the refined maps, and the
     // snap, which adds no metric evidence, should not change that ranking.
     let every: Vec<u32> = (0..polished.image_vertex.len() as u32).collect();
@@ -1072,7 +1076,7 @@ fn extend_and_polish(
         image_vertex,
         involution,
         extension_seconds,
-        polish_seconds: polished.seconds,
+        polish_seconds,
         snapped,
         snap_seconds,
         functional_residual,

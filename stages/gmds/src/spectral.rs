@@ -114,6 +114,48 @@ pub fn spectral_polish(
     par: Par,
 ) -> Result<SpectralMap, GmdsError> {
     let clock = Instant::now();
+    let polished = polish_image_vertices(vectors, mass, surface, sources, initial, params, par)?;
+    let vertices = nearest_points(
+        &polished.rows,
+        surface,
+        &polished.targets,
+        &polished.image_vertex,
+    )?;
+    let seconds = clock.elapsed().as_secs_f64();
+    tracing::debug!(
+        basis = vectors.ncols(),
+        rounds = polished.rounds,
+        seconds,
+        "spectral polish"
+    );
+    Ok(SpectralMap {
+        vertices,
+        image_vertex: polished.image_vertex,
+        rounds: polished.rounds,
+        seconds,
+    })
+}
+
+/// [`spectral_polish`]'s image vertices, before they become surface points: what the dense
+/// map needs, which places its vertices again after the snap.
+pub(crate) struct PolishedVertices {
+    pub(crate) image_vertex: Vec<u32>,
+    pub(crate) rounds: usize,
+    /// The basis by rows, and every vertex's Φ(v) C under the last C.
+    rows: Rows,
+    targets: Mat<f64>,
+}
+
+/// [`spectral_polish`] up to the image vertices.
+pub(crate) fn polish_image_vertices(
+    vectors: MatRef<'_, f64>,
+    mass: &[f64],
+    surface: &Surface,
+    sources: &[u32],
+    initial: &[u32],
+    params: &SpectralParams,
+    par: Par,
+) -> Result<PolishedVertices, GmdsError> {
     let (n, k) = (vectors.nrows(), vectors.ncols());
     if initial.len() != n || mass.len() != n {
         return Err(GmdsError::BadInput(format!(
@@ -190,14 +232,11 @@ pub fn spectral_polish(
             *image = descend(&rows, surface, &target, *image).0;
         }
     }
-    let vertices = nearest_points(&rows, surface, &all_targets, &image_vertex)?;
-    let seconds = clock.elapsed().as_secs_f64();
-    tracing::debug!(basis = k, rounds, seconds, "spectral polish");
-    Ok(SpectralMap {
-        vertices,
+    Ok(PolishedVertices {
         image_vertex,
         rounds,
-        seconds,
+        rows,
+        targets: all_targets,
     })
 }
 

@@ -731,27 +731,14 @@ fn the_polish_from_the_neighbours_images_mends_a_region_left_on_itself() {
             Par::Seq,
         )
     };
-    let plain = diffsym_gmds::spectral_polish(
-        s.eigenvectors.as_ref(),
-        &s.mass,
-        &s.surface,
-        &s.sources,
-        &stranded,
-        &Default::default(),
-        Par::Seq,
-    )
-    .unwrap();
     let mended = polish(&stranded, diffsym_gmds::NEIGHBOUR_ROUNDS).unwrap();
     assert_eq!(mended.vertices.len(), n);
     on_surface(&s, &mended.vertices);
-    let (before, after) = (
-        exact_in_region(&plain.image_vertex),
-        exact_in_region(&mended.image_vertex),
-    );
+    let after = exact_in_region(&mended.image_vertex);
     let vertices: Vec<u32> = (0..n as u32).collect();
     let error = point_error(&s, &vertices, &mended.vertices);
     eprintln!(
-        "region exact: spectral polish {before:.3}, from the neighbours' images {after:.3}; mirror error {error:.4} sqrt(area)"
+        "region exact from the neighbours' images {after:.3}; mirror error {error:.4} sqrt(area)"
     );
     // Measured: 1.000 (the spectral polish, refitting on the samples from a small basis up,
     // 1.000 too on this smooth figure; on meshes the walks from the neighbours' images gain
