@@ -100,6 +100,11 @@ pub struct Surface {
     across: Vec<[Option<u32>; 3]>,
     /// Per vertex, the triangles that have it as a corner, with the corner.
     fans: Vec<Vec<(u32, u8)>>,
+    /// Vertex v's neighbours, each once, in the order its fan first meets them:
+    /// `adjacent[adjacent_start[v]..adjacent_start[v + 1]]`. The downhill walks read them
+    /// at every step; from the fan, each interior neighbour came twice.
+    adjacent: Vec<u32>,
+    adjacent_start: Vec<usize>,
 }
 
 impl Surface {
@@ -127,10 +132,27 @@ impl Surface {
                 across[g as usize][d as usize] = Some(f);
             }
         }
+        let mut adjacent = Vec::with_capacity(vertices * 6);
+        let mut adjacent_start = Vec::with_capacity(vertices + 1);
+        adjacent_start.push(0);
+        for fan in &fans {
+            let first = adjacent.len();
+            for &(face, c) in fan {
+                let t: [u32; 3] = triangles[face as usize];
+                for w in [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]] {
+                    if !adjacent[first..].contains(&w) {
+                        adjacent.push(w);
+                    }
+                }
+            }
+            adjacent_start.push(adjacent.len());
+        }
         Self {
             triangles: triangles.to_vec(),
             across,
             fans,
+            adjacent,
+            adjacent_start,
         }
     }
 
@@ -139,17 +161,15 @@ impl Surface {
         &self.triangles
     }
 
-    /// The vertices sharing an edge with `v`: the other corners of its fan's triangles (an
-    /// interior neighbour comes twice, once from each triangle of the edge).
+    /// The vertices sharing an edge with `v`, each once, in the order its fan's triangles
+    /// first meet them (none for a vertex outside the mesh).
     pub fn neighbours(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
-        self.fans
-            .get(v as usize)
-            .into_iter()
-            .flatten()
-            .flat_map(move |&(face, c)| {
-                let t = self.triangles[face as usize];
-                [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]]
-            })
+        let v = v as usize;
+        let range = match (self.adjacent_start.get(v), self.adjacent_start.get(v + 1)) {
+            (Some(&start), Some(&end)) => start..end,
+            _ => 0..0,
+        };
+        self.adjacent[range].iter().copied()
     }
 
     /// The triangles that have `v` as a corner.
@@ -1789,6 +1809,38 @@ mod tests {
         assert_eq!(nearest_isometry([(0.1, 0.8), (0.1, 0.8)]), Some(0));
         // A map outside the margin never wins, however near an involution it is.
         assert_eq!(nearest_isometry([(0.0, 0.1), (1e-12, 1.0)]), Some(0));
+    }
+
+    #[test]
+    fn every_neighbour_comes_once_in_the_order_its_fan_meets_it() {
+        // A fan of four triangles around vertex 0 (interior: each rim vertex is in two of
+        // them) and the rim vertices' own fans.
+        let triangles = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]];
+        let surface = Surface::new(6, &triangles);
+        let from_fan = |v: u32| {
+            let mut seen = Vec::new();
+            for (face, c) in surface.fans[v as usize].iter().copied() {
+                let t = triangles[face as usize];
+                for w in [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]] {
+                    if !seen.contains(&w) {
+                        seen.push(w);
+                    }
+                }
+            }
+            seen
+        };
+        assert_eq!(surface.neighbours(0).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+        for v in 0..5 {
+            assert_eq!(
+                surface.neighbours(v).collect::<Vec<_>>(),
+                from_fan(v),
+                "vertex {v}"
+            );
+        }
+        assert_eq!(surface.neighbours(1).collect::<Vec<_>>(), vec![2, 0, 4]);
+        // An isolated vertex and one outside the mesh have none.
+        assert_eq!(surface.neighbours(5).count(), 0);
+        assert_eq!(surface.neighbours(6).count(), 0);
     }
 
     /// The unit square split along 1-2, with an embedding that is a scaled copy of the

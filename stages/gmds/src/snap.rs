@@ -93,7 +93,10 @@ struct Combinatorics<'a> {
     /// Per vertex a, each directed edge a → b, as it runs in its triangle's corner order,
     /// with that triangle; [`NONE`] where two triangles run the same way (a non-manifold or
     /// flipped spot). A short list per vertex, scanned: far faster than hashing the pair.
-    directed: Vec<Vec<(u32, u32)>>,
+    /// Vertex a's list is `directed[directed_start[a]..directed_start[a + 1]]`: one array,
+    /// so a lookup does not chase a pointer per vertex.
+    directed: Vec<(u32, u32)>,
+    directed_start: Vec<usize>,
     /// Per vertex: its valence and boundary status, which a vertex and its image share.
     signature: Vec<u64>,
     neighbours: Vec<Vec<u32>>,
@@ -132,9 +135,15 @@ impl<'a> Combinatorics<'a> {
         let signature = (0..n)
             .map(|v| valence[v] << 1 | u64::from(boundary[v]))
             .collect();
+        let mut directed_start = Vec::with_capacity(n + 1);
+        directed_start.push(0);
+        for out in &directed {
+            directed_start.push(directed_start.last().copied().unwrap_or(0) + out.len());
+        }
         Self {
             triangles,
-            directed,
+            directed: directed.concat(),
+            directed_start,
             signature,
             neighbours,
         }
@@ -142,7 +151,8 @@ impl<'a> Combinatorics<'a> {
 
     /// The triangle in which the directed edge a → b runs, if exactly one does.
     fn triangle(&self, a: u32, b: u32) -> Option<u32> {
-        self.directed[a as usize]
+        let a = a as usize;
+        self.directed[self.directed_start[a]..self.directed_start[a + 1]]
             .iter()
             .find(|&&(to, _)| to == b)
             .map(|&(_, face)| face)

@@ -420,9 +420,7 @@ fn fit(
     size: usize,
     par: Par,
 ) -> Result<Mat<f64>, GmdsError> {
-    let right = Mat::from_fn(source_rows.nrows(), size, |i, c| {
-        rows.row(images[i], size)[c]
-    });
+    let right = gathered_rows(rows, images, size, |_| 1.0);
     orthogonal_least_squares(source_rows.subcols(0, size), right.as_ref(), par)
 }
 
@@ -493,8 +491,8 @@ fn fit_on_vertices(
     images: &[u32],
     par: Par,
 ) -> Result<Mat<f64>, GmdsError> {
-    let (n, k) = (vectors.nrows(), vectors.ncols());
-    let weighted_images = Mat::from_fn(n, k, |v, c| mass[v] * rows.row(images[v], k)[c]);
+    let k = vectors.ncols();
+    let weighted_images = gathered_rows(rows, images, k, |v| mass[v]);
     let mut map = Mat::<f64>::zeros(k, k);
     matmul(
         map.as_mut(),
@@ -505,6 +503,25 @@ fn fit_on_vertices(
         par,
     );
     nearest_orthogonal(map.as_ref(), par)
+}
+
+/// The first `size` basis values of each vertex of `vertices` as the rows of a matrix, the
+/// i-th scaled by `scale(i)`: filled a whole basis row at a time, since reading one value of
+/// a scattered row per element touched a new cache line each.
+fn gathered_rows(
+    rows: &Rows,
+    vertices: &[u32],
+    size: usize,
+    scale: impl Fn(usize) -> f64,
+) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(vertices.len(), size);
+    for (i, &v) in vertices.iter().enumerate() {
+        let factor = scale(i);
+        for (c, &x) in rows.row(v, size).iter().enumerate() {
+            out[(i, c)] = factor * x;
+        }
+    }
+    out
 }
 
 /// Φ_S[:, :size] C.
@@ -542,15 +559,20 @@ fn nearest_rows(
         1.0,
         par,
     );
-    (0..targets.nrows())
-        .map(|i| {
-            (0..points.nrows())
-                .min_by(|&a, &b| {
-                    (norms[a] - 2.0 * dots[(i, a)]).total_cmp(&(norms[b] - 2.0 * dots[(i, b)]))
-                })
-                .unwrap_or(0)
-        })
-        .collect()
+    // Column by column (faer is column-major: a target's products with every point lie a
+    // column apart), keeping the first of equal minima as a scan along each row would.
+    let mut nearest = vec![0; targets.nrows()];
+    let mut best = vec![f64::INFINITY; targets.nrows()];
+    for (a, &norm) in norms.iter().enumerate() {
+        for (i, &dot) in dots.col(a).iter().enumerate() {
+            let value = norm - 2.0 * dot;
+            if a == 0 || value.total_cmp(&best[i]).is_lt() {
+                best[i] = value;
+                nearest[i] = a;
+            }
+        }
+    }
+    nearest
 }
 
 /// Whichever of two vertices lies nearer `target` in the basis.
@@ -791,33 +813,31 @@ pub fn functional_start(
     let (n, k) = (vectors.nrows(), vectors.ncols());
     check_partial_map(n, mass, image_vertex, fixed, sources)?;
     let size = size.min(k);
-    let fixed_vertices: Vec<usize> = (0..n).filter(|&v| fixed[v]).collect();
-    let free: Vec<usize> = (0..n).filter(|&v| !fixed[v]).collect();
+    let fixed_vertices: Vec<u32> = (0..n as u32).filter(|&v| fixed[v as usize]).collect();
+    let free: Vec<u32> = (0..n as u32).filter(|&v| !fixed[v as usize]).collect();
     if size == 0 || fixed_vertices.len() < size || free.is_empty() || sources.is_empty() {
         return Ok(None);
     }
     let mut images = image_vertex.to_vec();
     let rows = Rows::new(vectors);
-    let weighted = |v: usize, row: &[f64], c: usize| mass[v].sqrt() * row[c];
-    let left = Mat::from_fn(fixed_vertices.len(), size, |i, c| {
-        let v = fixed_vertices[i];
-        weighted(v, rows.row(v as u32, size), c)
-    });
-    let right = Mat::from_fn(fixed_vertices.len(), size, |i, c| {
-        let v = fixed_vertices[i];
-        weighted(v, rows.row(image_vertex[v], size), c)
-    });
+    let weight = |i: usize| mass[fixed_vertices[i] as usize].sqrt();
+    let fixed_images: Vec<u32> = fixed_vertices
+        .iter()
+        .map(|&v| image_vertex[v as usize])
+        .collect();
+    let left = gathered_rows(&rows, &fixed_vertices, size, weight);
+    let right = gathered_rows(&rows, &fixed_images, size, weight);
     let map = orthogonal_least_squares(left.as_ref(), right.as_ref(), par)?;
-    let source_rows = Mat::from_fn(sources.len(), size, |i, c| rows.row(sources[i], size)[c]);
+    let source_rows = gathered_rows(&rows, sources, size, |_| 1.0);
     let mut target = vec![0.0; size];
     // In blocks, so the products with the samples stay small on large meshes.
     for block in free.chunks(1024) {
-        let block_rows = Mat::from_fn(block.len(), size, |i, c| rows.row(block[i] as u32, size)[c]);
+        let block_rows = gathered_rows(&rows, block, size, |_| 1.0);
         let targets = product(block_rows.as_ref(), map.as_ref(), size, par);
         let nearest = nearest_rows(targets.as_ref(), source_rows.as_ref(), size, par);
         for (i, &v) in block.iter().enumerate() {
             load_row(&mut target, &targets, i);
-            images[v] = descend(&rows, surface, &target, sources[nearest[i]]).0;
+            images[v as usize] = descend(&rows, surface, &target, sources[nearest[i]]).0;
         }
     }
     Ok(Some(images))
@@ -832,6 +852,29 @@ mod tests {
         (0..len)
             .map(|i| ((i as f64 + seed) * 1.618_033_988_75).sin() * (1.0 + i as f64 * 0.1))
             .collect()
+    }
+
+    #[test]
+    fn the_nearest_rows_are_the_first_of_the_smallest_distances() {
+        let (m, p, size) = (7, 40, 5);
+        let targets = Mat::from_fn(m, size + 1, |i, c| values(size + 1, i as f64)[c]);
+        let mut points = Mat::from_fn(p, size + 1, |j, c| values(size + 1, 0.37 * j as f64)[c]);
+        // Two equal points: the earlier is the nearest to a target on top of them.
+        for c in 0..=size {
+            points[(31, c)] = targets[(2, c)];
+            points[(12, c)] = targets[(2, c)];
+        }
+        let nearest = nearest_rows(targets.subcols(0, size), points.as_ref(), size, Par::Seq);
+        for (i, &got) in nearest.iter().enumerate() {
+            let distance = |j: usize| -> f64 {
+                (0..size)
+                    .map(|c| (targets[(i, c)] - points[(j, c)]).powi(2))
+                    .sum()
+            };
+            let best = (0..p).map(distance).fold(f64::INFINITY, f64::min);
+            assert!(distance(got) <= best + 1e-12, "target {i}: {got}");
+        }
+        assert_eq!(nearest[2], 12);
     }
 
     #[test]
