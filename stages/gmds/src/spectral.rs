@@ -632,12 +632,20 @@ const MAX_WALK: usize = 100_000;
 
 /// Walks from `start` to a neighbour nearer `target` in the basis until none is: the
 /// eigenfunctions are smooth on the mesh, so their distance to a point has few local minima.
+///
+/// A vertex measured at the step before lies no nearer than the best then, so never
+/// strictly nearer than the best now: it is skipped, not measured again (the vertex walked
+/// from and the two neighbours it shares with the new one, about half of each step's).
 fn descend(rows: &Rows, surface: &Surface, target: &[f64], start: u32) -> (u32, f64) {
     let mut here = start;
     let mut best = rows.squared_distance(here, target);
+    let mut from = u32::MAX;
     for _ in 0..MAX_WALK {
         let mut next = here;
         for w in surface.neighbours(here) {
+            if w == from || (from != u32::MAX && surface.neighbours(from).any(|u| u == w)) {
+                continue;
+            }
             let d = rows.squared_distance(w, target);
             if d < best {
                 best = d;
@@ -647,6 +655,7 @@ fn descend(rows: &Rows, surface: &Surface, target: &[f64], start: u32) -> (u32, 
         if next == here {
             break;
         }
+        from = here;
         here = next;
     }
     (here, best)
@@ -852,6 +861,72 @@ mod tests {
         (0..len)
             .map(|i| ((i as f64 + seed) * 1.618_033_988_75).sin() * (1.0 + i as f64 * 0.1))
             .collect()
+    }
+
+    /// The walk as first written: every neighbour measured at every step.
+    fn descend_measuring_all(
+        rows: &Rows,
+        surface: &Surface,
+        target: &[f64],
+        start: u32,
+    ) -> (u32, f64) {
+        let mut here = start;
+        let mut best = rows.squared_distance(here, target);
+        loop {
+            let mut next = here;
+            for w in surface.neighbours(here) {
+                let d = rows.squared_distance(w, target);
+                if d < best {
+                    best = d;
+                    next = w;
+                }
+            }
+            if next == here {
+                return (here, best);
+            }
+            here = next;
+        }
+    }
+
+    #[test]
+    fn the_walk_that_skips_measured_vertices_ends_where_measuring_all_does() {
+        // A 16 × 16 grid of squares split into triangles, and a basis of waves with many
+        // local minima, so walks are long and branch.
+        let side = 17;
+        let mut triangles = Vec::new();
+        for y in 0..side - 1 {
+            for x in 0..side - 1 {
+                let v = (y * side + x) as u32;
+                let s = side as u32;
+                triangles.push([v, v + 1, v + s + 1]);
+                triangles.push([v, v + s + 1, v + s]);
+            }
+        }
+        let n = side * side;
+        let surface = Surface::new(n, &triangles);
+        let vectors = Mat::from_fn(n, 6, |v, c| {
+            let (x, y) = ((v % side) as f64, (v / side) as f64);
+            ((c as f64 + 1.0) * 0.37 * x + (c as f64 * 0.61 + 0.2) * y).sin()
+        });
+        let rows = Rows::new(vectors.as_ref());
+        let mut walks = 0;
+        for t in (0..n).step_by(7) {
+            let target: Vec<f64> = rows
+                .row(t as u32, 6)
+                .iter()
+                .map(|x| x * 0.9 + 0.05)
+                .collect();
+            for start in (0..n as u32).step_by(5) {
+                let expected = descend_measuring_all(&rows, &surface, &target, start);
+                assert_eq!(
+                    descend(&rows, &surface, &target, start),
+                    expected,
+                    "target {t}, start {start}"
+                );
+                walks += usize::from(expected.0 != start);
+            }
+        }
+        assert!(walks > 500, "only {walks} walks moved");
     }
 
     #[test]
