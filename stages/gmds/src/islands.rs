@@ -73,7 +73,6 @@ pub fn regrow_islands(
         .map(|v| {
             let mut ring: Vec<u32> = surface.neighbours(v).filter(|&u| u != v).collect();
             ring.sort_unstable();
-            ring.dedup();
             ring
         })
         .collect();

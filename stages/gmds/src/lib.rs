@@ -138,7 +138,7 @@ impl Surface {
         for fan in &fans {
             let first = adjacent.len();
             for &(face, c) in fan {
-                let t: [u32; 3] = triangles[face as usize];
+                let t = triangles[face as usize];
                 for w in [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]] {
                     if !adjacent[first..].contains(&w) {
                         adjacent.push(w);
@@ -1817,27 +1817,20 @@ mod tests {
         // them) and the rim vertices' own fans.
         let triangles = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]];
         let surface = Surface::new(6, &triangles);
-        let from_fan = |v: u32| {
-            let mut seen = Vec::new();
-            for (face, c) in surface.fans[v as usize].iter().copied() {
-                let t = triangles[face as usize];
-                for w in [t[(c as usize + 1) % 3], t[(c as usize + 2) % 3]] {
-                    if !seen.contains(&w) {
-                        seen.push(w);
-                    }
-                }
-            }
-            seen
-        };
-        assert_eq!(surface.neighbours(0).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
-        for v in 0..5 {
+        let expected: [&[u32]; 5] = [
+            &[1, 2, 3, 4],
+            &[2, 0, 4],
+            &[0, 1, 3],
+            &[0, 2, 4],
+            &[0, 3, 1],
+        ];
+        for (v, list) in expected.iter().enumerate() {
             assert_eq!(
-                surface.neighbours(v).collect::<Vec<_>>(),
-                from_fan(v),
+                surface.neighbours(v as u32).collect::<Vec<_>>(),
+                *list,
                 "vertex {v}"
             );
         }
-        assert_eq!(surface.neighbours(1).collect::<Vec<_>>(), vec![2, 0, 4]);
         // An isolated vertex and one outside the mesh have none.
         assert_eq!(surface.neighbours(5).count(), 0);
         assert_eq!(surface.neighbours(6).count(), 0);

@@ -643,7 +643,8 @@ fn descend(rows: &Rows, surface: &Surface, target: &[f64], start: u32) -> (u32, 
     for _ in 0..MAX_WALK {
         let mut next = here;
         for w in surface.neighbours(here) {
-            if w == from || (from != u32::MAX && surface.neighbours(from).any(|u| u == w)) {
+            // No vertex has the index u32::MAX, so the first step skips nothing.
+            if w == from || surface.neighbours(from).any(|u| u == w) {
                 continue;
             }
             let d = rows.squared_distance(w, target);
