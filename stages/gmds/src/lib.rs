@@ -27,7 +27,7 @@ pub mod spectral;
 
 pub use choice::{Chosen, MeshData, Selection, choose_dense_maps};
 pub use geodesic::{GeodesicSamples, refine_geodesic};
-pub use snap::{Snapped, snap_to_triangulation, triangulation_reflection};
+pub use snap::{Snapped, Snapper, snap_to_triangulation, triangulation_reflection};
 pub use spectral::{
     NEIGHBOUR_ROUNDS, SpectralMap, SpectralParams, functional_start, place_free_vertices,
     polish_from_neighbours, spectral_polish,
@@ -1048,7 +1048,8 @@ fn extend_and_polish(
     )
     .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     let clock = Instant::now();
-    let snap = snap_to_triangulation(surface, &polished.image_vertex);
+    let mut snapper = Snapper::new(surface, polished.image_vertex.len());
+    let snap = snapper.snap(&polished.image_vertex);
     let snapped = snap.fraction();
     // The snapped vertices are exact: a functional map fitted with them places the others
     // better than the polish, which had only the metric map, could.
@@ -1063,7 +1064,7 @@ fn extend_and_polish(
             eigenvectors,
             mass,
             positions,
-            surface,
+            &mut snapper,
             sources,
             &snap.image_vertex,
             &snap.snapped,
@@ -1171,13 +1172,14 @@ fn place_nearer_isometry(
     eigenvectors: MatRef<'_, f64>,
     mass: &[f64],
     positions: &[[f64; 3]],
-    surface: &Surface,
+    snapper: &mut Snapper<'_>,
     sources: &[u32],
     image_vertex: &[u32],
     fixed: &[bool],
     second_start: Option<&[u32]>,
     par: Par,
 ) -> Result<(Vec<u32>, Vec<SurfacePoint>, f64), GmdsError> {
+    let surface = snapper.surface();
     // The free vertices of `image_vertex` (those not `fixed`) placed by [`place_free_vertices`]
     // from their own images, from `second_start` where given, and from a
     // [`spectral::functional_start`] (its candidates the samples `sources`); the placement
@@ -1243,8 +1245,8 @@ fn place_nearer_isometry(
     let mut fixed = fixed.to_vec();
     let mut placed = place_from_starts(&images, &fixed, second_start)?;
     for round in 0..SNAP_ROUNDS {
-        let again = snap_to_triangulation(surface, &placed.0);
-        let alike = snap::alike_images(surface, &again.image_vertex);
+        let again = snapper.snap(&placed.0);
+        let alike = snapper.alike_images(&again.image_vertex);
         let before = fixed.iter().filter(|&&f| f).count();
         for (v, (is_fixed, image)) in fixed.iter_mut().zip(&mut images).enumerate() {
             if !*is_fixed {
@@ -1321,7 +1323,7 @@ pub fn triangulation_dense_map(
         eigenvectors,
         mass,
         positions,
-        surface,
+        &mut Snapper::new(surface, found.image_vertex.len()),
         sources,
         &found.image_vertex,
         &found.snapped,

@@ -594,7 +594,13 @@ impl Rings {
 /// boundary status (the signature the snap's steps compare), as any image under an
 /// automorphism of the triangulation must be.
 pub fn alike_images(surface: &Surface, image_vertex: &[u32]) -> Vec<bool> {
-    let mesh = Combinatorics::new(image_vertex.len(), surface.triangles());
+    alike_under(
+        &Combinatorics::new(image_vertex.len(), surface.triangles()),
+        image_vertex,
+    )
+}
+
+fn alike_under(mesh: &Combinatorics<'_>, image_vertex: &[u32]) -> Vec<bool> {
     image_vertex
         .iter()
         .enumerate()
@@ -604,204 +610,279 @@ pub fn alike_images(surface: &Surface, image_vertex: &[u32]) -> Vec<bool> {
 
 /// Snaps the vertex map `image_vertex` (one image vertex per vertex of the consistently
 /// oriented `surface`) onto a combinatorial automorphism of the triangulation near it, where
-/// the triangulation has one; see the module's documentation.
+/// the triangulation has one; see the module's documentation. [`Snapper`] snaps several maps
+/// of one mesh, growing each region once.
 pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped {
-    let n = image_vertex.len();
-    let triangles = surface.triangles();
-    let mesh = Combinatorics::new(n, triangles);
-    let mut growth = Growth::new(n, triangles.len());
-    let mut rings = Rings::new(n);
-    let mut reverses_orientation = orientation(&mesh, image_vertex);
-    // Seeds spread over the mesh by a stride coprime to the triangle count, near the golden
-    // section of it: files list triangles in spatially coherent order, and the multiples of
-    // such a stride fill the list evenly (a stride near half of it alternated between two
-    // runs of neighbouring triangles, so all seeds fell in two spots).
-    let faces = triangles.len();
-    let stride = (0..)
-        .map(|k| (faces as f64 * GOLDEN_SECTION) as usize + k)
-        .find(|&s| gcd(s, faces.max(1)) == 1)
-        .unwrap_or(1);
-    // Each accepted seed grows its own region over the whole mesh; the regions vote.
-    let mut votes: Vec<Vec<(u32, u16)>> = Vec::new();
-    let mut tried = 0;
-    let mut index = 0usize;
-    for _ in 0..faces {
-        if tried >= MAX_SEEDS || votes.len() >= REGIONS {
-            break;
-        }
-        index = (index + stride) % faces.max(1);
-        if triangles[index].iter().any(|&v| v as usize >= n) {
-            continue;
-        }
-        tried += 1;
-        let orientations: &[bool] = match reverses_orientation {
-            Some(true) => &[true],
-            Some(false) => &[false],
-            None => &[true, false],
-        };
-        let trial = Trial {
-            mesh: &mesh,
+    Snapper::new(surface, image_vertex.len()).snap(image_vertex)
+}
+
+/// Most regions a [`Snapper`] keeps, two maps' worth: a region of a 50,000-vertex mesh takes
+/// 0.4 MB.
+const KEPT_REGIONS: usize = 2 * REGIONS;
+
+/// A region grown from one seed, as a vote: each vertex's image ([`NONE`] where unreached or
+/// contested) and the deferred steps on the path that reached it.
+type Region = std::rc::Rc<[(u32, u16)]>;
+
+/// [`snap_to_triangulation`] for several maps of one mesh: the mesh's combinatorics are built
+/// once, and a region is grown once. A region depends only on its seed triangle, the seed's
+/// image and the orientation, and the rounds of one dense map find mostly the same seeds
+/// again (david1: 24 regions a round, every round but the first the same).
+pub struct Snapper<'a> {
+    surface: &'a Surface,
+    mesh: Combinatorics<'a>,
+    growth: Growth,
+    rings: Rings,
+    /// Regions grown, by (seed, the images of its corners, reverses).
+    regions: std::collections::HashMap<(u32, [u32; 3], bool), Region>,
+}
+
+impl<'a> Snapper<'a> {
+    /// A snapper for maps of the `n` vertices of `surface`.
+    pub fn new(surface: &'a Surface, n: usize) -> Self {
+        let triangles = surface.triangles();
+        Self {
             surface,
-            metric: image_vertex,
-        };
-        if let Some((image, reverses)) =
-            trial.best_image(&mut growth, &mut rings, index as u32, orientations)
-        {
-            growth.grow(&mesh, index as u32, image, reverses, usize::MAX);
-            votes.push(
-                (0..n)
-                    .map(|v| {
-                        if growth.contested[v] {
-                            (NONE, 0)
-                        } else {
-                            (growth.image[v], growth.depth[v])
-                        }
-                    })
-                    .collect(),
-            );
-            growth.undo();
-            reverses_orientation = Some(reverses);
+            mesh: Combinatorics::new(n, triangles),
+            growth: Growth::new(n, triangles.len()),
+            rings: Rings::new(n),
+            regions: std::collections::HashMap::new(),
         }
     }
-    let regions = votes.len();
-    // A vertex's image: among the regions that reach it through the fewest deferred steps,
-    // the one most give it, if at least two do, a third of those, and twice as many as give
-    // any other. A region seeded in the vertex's own piece of symmetric triangulation reaches
-    // it directly; one seeded beyond a seam gets there only through steps whose valences
-    // differ, and what it grows past a seam is often a wrong correspondence.
-    let mut ballot: Vec<(u32, usize)> = Vec::with_capacity(regions);
-    let mut image: Vec<u32> = (0..n)
-        .map(|v| {
-            ballot.clear();
-            let shallowest = votes
-                .iter()
-                .filter(|region| region[v].0 != NONE)
-                .map(|region| region[v].1)
-                .min()
-                .unwrap_or(0);
-            let mut reached = 0;
-            for region in &votes {
-                let (w, depth) = region[v];
-                if w == NONE || depth > shallowest {
-                    continue;
-                }
-                reached += 1;
-                match ballot.iter_mut().find(|(x, _)| *x == w) {
-                    Some((_, count)) => *count += 1,
-                    None => ballot.push((w, 1)),
-                }
-            }
-            ballot.sort_unstable_by_key(|&(_, count)| std::cmp::Reverse(count));
-            let runner_up = ballot.get(1).map_or(0, |&(_, count)| count);
-            match ballot.first() {
-                Some(&(w, count))
-                    if count >= 2 && count >= 2 * runner_up && 3 * count >= reached =>
-                {
-                    w
-                }
-                _ => NONE,
-            }
-        })
-        .collect();
-    // Acceptance: every triangle around the vertex lands on a triangle, and the image is
-    // claimed once.
-    let mut snapped: Vec<bool> = image.iter().map(|&w| w != NONE).collect();
-    if let Some(reverses) = reverses_orientation {
-        for t in triangles {
-            let [a, b, c] = t.map(|v| image[v as usize]);
-            let lands = [a, b, c].iter().all(|&w| w != NONE)
-                && if reverses {
-                    mesh.triangle(b, a)
+
+    /// The region grown from `seed` with its corners sent to `image`, and whether it was
+    /// grown before.
+    fn region(&mut self, seed: u32, image: [u32; 3], reverses: bool) -> (Region, bool) {
+        if let Some(region) = self.regions.get(&(seed, image, reverses)) {
+            return (region.clone(), true);
+        }
+        let growth = &mut self.growth;
+        growth.grow(&self.mesh, seed, image, reverses, usize::MAX);
+        let region: Region = (0..growth.image.len())
+            .map(|v| {
+                if growth.contested[v] {
+                    (NONE, 0)
                 } else {
-                    mesh.triangle(a, b)
+                    (growth.image[v], growth.depth[v])
                 }
-                .is_some_and(|f| mesh.third(f, a, b) == c);
-            if !lands {
-                for &v in t {
+            })
+            .collect();
+        growth.undo();
+        if self.regions.len() < KEPT_REGIONS {
+            self.regions.insert((seed, image, reverses), region.clone());
+        }
+        (region, false)
+    }
+
+    /// The mesh whose maps this snapper snaps.
+    pub fn surface(&self) -> &'a Surface {
+        self.surface
+    }
+
+    /// [`alike_images`] of `image_vertex`, on this snapper's mesh.
+    pub fn alike_images(&self, image_vertex: &[u32]) -> Vec<bool> {
+        if image_vertex.len() != self.growth.image.len() {
+            return alike_images(self.surface, image_vertex);
+        }
+        alike_under(&self.mesh, image_vertex)
+    }
+
+    /// [`snap_to_triangulation`] of `image_vertex`, which has one image per vertex of the mesh.
+    pub fn snap(&mut self, image_vertex: &[u32]) -> Snapped {
+        let n = image_vertex.len();
+        if n != self.growth.image.len() {
+            return Snapper::new(self.surface, n).snap(image_vertex);
+        }
+        let surface = self.surface;
+        let triangles = surface.triangles();
+        let mut reverses_orientation = orientation(&self.mesh, image_vertex);
+        // Seeds spread over the mesh by a stride coprime to the triangle count, near the golden
+        // section of it: files list triangles in spatially coherent order, and the multiples of
+        // such a stride fill the list evenly (a stride near half of it alternated between two
+        // runs of neighbouring triangles, so all seeds fell in two spots).
+        let faces = triangles.len();
+        let stride = (0..)
+            .map(|k| (faces as f64 * GOLDEN_SECTION) as usize + k)
+            .find(|&s| gcd(s, faces.max(1)) == 1)
+            .unwrap_or(1);
+        // Each accepted seed grows its own region over the whole mesh; the regions vote.
+        let mut votes: Vec<Region> = Vec::new();
+        let mut reused = 0;
+        let mut tried = 0;
+        let mut index = 0usize;
+        for _ in 0..faces {
+            if tried >= MAX_SEEDS || votes.len() >= REGIONS {
+                break;
+            }
+            index = (index + stride) % faces.max(1);
+            if triangles[index].iter().any(|&v| v as usize >= n) {
+                continue;
+            }
+            tried += 1;
+            let orientations: &[bool] = match reverses_orientation {
+                Some(true) => &[true],
+                Some(false) => &[false],
+                None => &[true, false],
+            };
+            let trial = Trial {
+                mesh: &self.mesh,
+                surface,
+                metric: image_vertex,
+            };
+            if let Some((image, reverses)) = trial.best_image(
+                &mut self.growth,
+                &mut self.rings,
+                index as u32,
+                orientations,
+            ) {
+                let (region, again) = self.region(index as u32, image, reverses);
+                votes.push(region);
+                reused += usize::from(again);
+                reverses_orientation = Some(reverses);
+            }
+        }
+        let regions = votes.len();
+        let (mesh, growth, rings) = (&self.mesh, &mut self.growth, &mut self.rings);
+        // A vertex's image: among the regions that reach it through the fewest deferred steps,
+        // the one most give it, if at least two do, a third of those, and twice as many as give
+        // any other. A region seeded in the vertex's own piece of symmetric triangulation reaches
+        // it directly; one seeded beyond a seam gets there only through steps whose valences
+        // differ, and what it grows past a seam is often a wrong correspondence.
+        let mut ballot: Vec<(u32, usize)> = Vec::with_capacity(regions);
+        let mut image: Vec<u32> = (0..n)
+            .map(|v| {
+                ballot.clear();
+                let shallowest = votes
+                    .iter()
+                    .filter(|region| region[v].0 != NONE)
+                    .map(|region| region[v].1)
+                    .min()
+                    .unwrap_or(0);
+                let mut reached = 0;
+                for region in &votes {
+                    let (w, depth) = region[v];
+                    if w == NONE || depth > shallowest {
+                        continue;
+                    }
+                    reached += 1;
+                    match ballot.iter_mut().find(|(x, _)| *x == w) {
+                        Some((_, count)) => *count += 1,
+                        None => ballot.push((w, 1)),
+                    }
+                }
+                ballot.sort_unstable_by_key(|&(_, count)| std::cmp::Reverse(count));
+                let runner_up = ballot.get(1).map_or(0, |&(_, count)| count);
+                match ballot.first() {
+                    Some(&(w, count))
+                        if count >= 2 && count >= 2 * runner_up && 3 * count >= reached =>
+                    {
+                        w
+                    }
+                    _ => NONE,
+                }
+            })
+            .collect();
+        // Acceptance: every triangle around the vertex lands on a triangle, and the image is
+        // claimed once.
+        let mut snapped: Vec<bool> = image.iter().map(|&w| w != NONE).collect();
+        if let Some(reverses) = reverses_orientation {
+            for t in triangles {
+                let [a, b, c] = t.map(|v| image[v as usize]);
+                let lands = [a, b, c].iter().all(|&w| w != NONE)
+                    && if reverses {
+                        mesh.triangle(b, a)
+                    } else {
+                        mesh.triangle(a, b)
+                    }
+                    .is_some_and(|f| mesh.third(f, a, b) == c);
+                if !lands {
+                    for &v in t {
+                        snapped[v as usize] = false;
+                    }
+                }
+            }
+        }
+        // Each connected piece of the snapped vertices must agree with the metric map on a part
+        // of it; a piece that does not was grown past a spot triangulated differently.
+        let mut piece = vec![NONE; n];
+        let mut members = Vec::new();
+        for start in 0..n {
+            if !snapped[start] || piece[start] != NONE {
+                continue;
+            }
+            members.clear();
+            members.push(start as u32);
+            piece[start] = start as u32;
+            let mut next = 0;
+            while let Some(&v) = members.get(next) {
+                next += 1;
+                for &w in &mesh.neighbours[v as usize] {
+                    if snapped[w as usize] && piece[w as usize] == NONE {
+                        piece[w as usize] = start as u32;
+                        members.push(w);
+                    }
+                }
+            }
+            let agreeing = members
+                .iter()
+                .filter(|&&v| {
+                    rings
+                        .distance(
+                            mesh,
+                            image_vertex[v as usize],
+                            image[v as usize],
+                            PIECE_RINGS,
+                        )
+                        .is_some()
+                })
+                .count();
+            tracing::trace!(size = members.len(), agreeing, "snapped piece");
+            if (agreeing as f64) < PIECE_AGREEMENT * members.len() as f64 {
+                for &v in &members {
                     snapped[v as usize] = false;
                 }
             }
         }
-    }
-    // Each connected piece of the snapped vertices must agree with the metric map on a part
-    // of it; a piece that does not was grown past a spot triangulated differently.
-    let mut piece = vec![NONE; n];
-    let mut members = Vec::new();
-    for start in 0..n {
-        if !snapped[start] || piece[start] != NONE {
-            continue;
-        }
-        members.clear();
-        members.push(start as u32);
-        piece[start] = start as u32;
-        let mut next = 0;
-        while let Some(&v) = members.get(next) {
-            next += 1;
-            for &w in &mesh.neighbours[v as usize] {
-                if snapped[w as usize] && piece[w as usize] == NONE {
-                    piece[w as usize] = start as u32;
-                    members.push(w);
-                }
-            }
-        }
-        let agreeing = members
-            .iter()
-            .filter(|&&v| {
-                rings
-                    .distance(
-                        &mesh,
-                        image_vertex[v as usize],
-                        image[v as usize],
-                        PIECE_RINGS,
-                    )
-                    .is_some()
-            })
-            .count();
-        tracing::trace!(size = members.len(), agreeing, "snapped piece");
-        if (agreeing as f64) < PIECE_AGREEMENT * members.len() as f64 {
-            for &v in &members {
-                snapped[v as usize] = false;
-            }
-        }
-    }
-    drop_double_claims(&image, &mut snapped);
-    // The accepted vertices are exact. From them the map grows once more, over steps whose
-    // valences match or whose new corner gets the image the vote gave it: into parts the
-    // regions reached patchily (past seams, in several versions), where the votes were
-    // mostly right but too few triangles landed. A vertex this growth contests, or whose
-    // image it claims twice, is dropped.
-    if let Some(reverses) = reverses_orientation {
-        growth.grow_from(&mesh, &image, &snapped, reverses);
-        for v in 0..n {
-            let w = growth.image[v];
-            snapped[v] = w != NONE && !growth.contested[v];
-            image[v] = if snapped[v] { w } else { NONE };
-        }
-        growth.undo();
         drop_double_claims(&image, &mut snapped);
-    }
-    let image_vertex: Vec<u32> = (0..n)
-        .map(|v| {
-            if snapped[v] {
-                image[v]
-            } else {
-                image_vertex[v]
+        // The accepted vertices are exact. From them the map grows once more, over steps whose
+        // valences match or whose new corner gets the image the vote gave it: into parts the
+        // regions reached patchily (past seams, in several versions), where the votes were
+        // mostly right but too few triangles landed. A vertex this growth contests, or whose
+        // image it claims twice, is dropped.
+        if let Some(reverses) = reverses_orientation {
+            growth.grow_from(mesh, &image, &snapped, reverses);
+            for v in 0..n {
+                let w = growth.image[v];
+                snapped[v] = w != NONE && !growth.contested[v];
+                image[v] = if snapped[v] { w } else { NONE };
             }
-        })
-        .collect();
-    let result = Snapped {
-        image_vertex,
-        snapped,
-        regions,
-        reverses_orientation,
-    };
-    tracing::debug!(
-        regions,
-        seeds = tried,
-        fraction = result.fraction(),
-        "snap to the triangulation's symmetry"
-    );
-    result
+            growth.undo();
+            drop_double_claims(&image, &mut snapped);
+        }
+        let image_vertex: Vec<u32> = (0..n)
+            .map(|v| {
+                if snapped[v] {
+                    image[v]
+                } else {
+                    image_vertex[v]
+                }
+            })
+            .collect();
+        let result = Snapped {
+            image_vertex,
+            snapped,
+            regions,
+            reverses_orientation,
+        };
+        tracing::debug!(
+            regions,
+            seeds = tried,
+            reused,
+            fraction = result.fraction(),
+            "snap to the triangulation's symmetry"
+        );
+        result
+    }
 }
 
 /// Seed triangles [`triangulation_reflection`] tries, each against every triangle of the
@@ -1061,6 +1142,45 @@ mod tests {
             .enumerate()
             .map(|(v, w)| if v % 7 == 3 && w % SIDE > 0 { w - 1 } else { w })
             .collect()
+    }
+
+    /// A snapper that snaps several maps of one mesh in turn gives each what a fresh snap
+    /// gives it, and grows no region again for a map it has snapped before. The grid split
+    /// all one way has two symmetries, the transpose (a reflection) and the half turn, which
+    /// grow different regions from the same seeds.
+    #[test]
+    fn a_snapper_snaps_each_map_as_a_fresh_snap_does() {
+        let surface = grid(false);
+        let near = |symmetry: &dyn Fn(u32, u32) -> (u32, u32)| -> Vec<u32> {
+            (0..SIDE * SIDE)
+                .map(|v| {
+                    let (i, j) = symmetry(v % SIDE, v / SIDE);
+                    let i = if v % 7 == 3 && i > 0 { i - 1 } else { i };
+                    j * SIDE + i
+                })
+                .collect()
+        };
+        let transpose = near(&|i, j| (j, i));
+        let half_turn = near(&|i, j| (SIDE - 1 - i, SIDE - 1 - j));
+        let maps = [transpose.clone(), half_turn, transpose];
+        let mut snapper = Snapper::new(&surface, maps[0].len());
+        let mut grown = Vec::new();
+        let mut snaps = Vec::new();
+        for map in &maps {
+            let snapped = snapper.snap(map);
+            assert_eq!(snapped, snap_to_triangulation(&surface, map));
+            snaps.push(snapped);
+            grown.push(snapper.regions.len());
+        }
+        assert_eq!(snaps[0].reverses_orientation, Some(true));
+        assert_eq!(snaps[1].reverses_orientation, Some(false));
+        assert!(
+            snaps[0].fraction() > 0.9 && snaps[1].fraction() > 0.9,
+            "snapped {} and {}",
+            snaps[0].fraction(),
+            snaps[1].fraction()
+        );
+        assert_eq!(grown[2], grown[1], "the first map's regions grown again");
     }
 
     #[test]
