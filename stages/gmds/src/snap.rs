@@ -100,6 +100,10 @@ struct Combinatorics<'a> {
     /// Per vertex: its valence and boundary status, which a vertex and its image share.
     signature: Vec<u64>,
     neighbours: Vec<Vec<u32>>,
+    /// Per half-edge 3f + k (triangle f's corner k to corner k + 1), the half-edge that runs
+    /// the other way in the triangle across ([`Combinatorics::triangle`] of the reversed
+    /// pair), or [`NONE`]: a growth steps across an edge without searching for the triangle.
+    twin: Vec<u32>,
 }
 
 impl<'a> Combinatorics<'a> {
@@ -140,13 +144,38 @@ impl<'a> Combinatorics<'a> {
         for out in &directed {
             directed_start.push(directed_start.last().copied().unwrap_or(0) + out.len());
         }
-        Self {
+        let mut mesh = Self {
             triangles,
             directed: directed.concat(),
             directed_start,
             signature,
             neighbours,
-        }
+            twin: Vec::new(),
+        };
+        mesh.twin = (0..3 * triangles.len() as u32)
+            .map(|h| {
+                let (a, b) = mesh.ends(h);
+                mesh.triangle(b, a)
+                    .map_or(NONE, |g| 3 * g + mesh.corner(g, b, a))
+            })
+            .collect();
+        mesh
+    }
+
+    /// The tail and head of half-edge `h`.
+    fn ends(&self, h: u32) -> (u32, u32) {
+        let t = self.triangles[(h / 3) as usize];
+        let k = (h % 3) as usize;
+        (t[k], t[(k + 1) % 3])
+    }
+
+    /// The corner k of `face` at which its edge a → b starts (0 if it has none: `face` is
+    /// always one [`Combinatorics::triangle`] found for a → b).
+    fn corner(&self, face: u32, a: u32, b: u32) -> u32 {
+        let t = self.triangles[face as usize];
+        (0..3)
+            .find(|&k| t[k] == a && t[(k + 1) % 3] == b)
+            .unwrap_or(0) as u32
     }
 
     /// The triangle in which the directed edge a → b runs, if exactly one does.
@@ -212,6 +241,9 @@ struct Growth {
     /// Vertices assigned and vertices contested since the last [`Growth::undo`].
     assigned: Vec<u32>,
     newly_contested: Vec<u32>,
+    /// Steps to take, each a half-edge x → y of a mapped triangle (3f + k), with the
+    /// half-edge between the images of x and y in the image triangle, [`NONE`] where not yet
+    /// known (the triangle across is then searched for).
     queue: std::collections::VecDeque<(u32, u32)>,
     doubtful: std::collections::VecDeque<(u32, u32)>,
     /// Steps deferred in the last growth (valence or boundary differing).
@@ -275,8 +307,7 @@ impl Growth {
         self.queue.clear();
         self.doubtful.clear();
         self.deferred = 0;
-        self.queue
-            .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+        self.queue.extend((0..3).map(|k| (3 * seed + k, NONE)));
         self.spread(mesh, reverses, limit, deferral);
     }
 
@@ -302,8 +333,7 @@ impl Growth {
         for (f, t) in mesh.triangles.iter().enumerate() {
             if t.iter().all(|&v| accepted.get(v as usize) == Some(&true)) {
                 self.face_stamp[f] = self.stamp;
-                self.queue
-                    .extend([(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+                self.queue.extend((0..3).map(|k| (3 * f as u32 + k, NONE)));
             }
         }
         self.spread(mesh, reverses, usize::MAX, Deferral::WhereVoted(image));
@@ -320,10 +350,10 @@ impl Growth {
     ) {
         let mut steps = 0;
         loop {
-            let (x, y, doubtful) = match self.queue.pop_front() {
-                Some((x, y)) => (x, y, false),
+            let (h, image_h, doubtful) = match self.queue.pop_front() {
+                Some((h, image_h)) => (h, image_h, false),
                 None => match self.doubtful.pop_front() {
-                    Some((x, y)) => (x, y, true),
+                    Some((h, image_h)) => (h, image_h, true),
                     None => break,
                 },
             };
@@ -337,27 +367,42 @@ impl Growth {
             {
                 break;
             }
-            let Some(across) = mesh.triangle(y, x) else {
+            // The triangle across x → y runs y → x → z, from its corner k on.
+            let back = mesh.twin[h as usize];
+            if back == NONE {
                 continue;
-            };
+            }
+            let (across, k) = (back / 3, back % 3);
             if self.face_stamp[across as usize] == self.stamp {
                 continue;
             }
+            let (x, y) = mesh.ends(h);
             let (ix, iy) = (self.image[x as usize], self.image[y as usize]);
             if ix == NONE || iy == NONE || self.contested[x as usize] || self.contested[y as usize]
             {
                 continue;
             }
-            let Some(image_face) = mesh.image_across(ix, iy, reverses) else {
-                continue;
+            // The image triangle across runs iy → ix → iz (ix → iy → iz where the map
+            // reverses), from its corner k_image on.
+            let image_back = if image_h == NONE {
+                mesh.image_across(ix, iy, reverses).map_or(NONE, |g| {
+                    let (a, b) = if reverses { (ix, iy) } else { (iy, ix) };
+                    3 * g + mesh.corner(g, a, b)
+                })
+            } else {
+                mesh.twin[image_h as usize]
             };
-            let z = mesh.third(across, x, y);
-            let iz = mesh.third(image_face, ix, iy);
+            if image_back == NONE {
+                continue;
+            }
+            let (image_face, k_image) = (image_back / 3, image_back % 3);
+            let z = mesh.triangles[across as usize][((k + 2) % 3) as usize];
+            let iz = mesh.triangles[image_face as usize][((k_image + 2) % 3) as usize];
             if !doubtful && !mesh.alike(z, iz) {
                 match deferral {
                     Deferral::Last => {
                         self.deferred += 1;
-                        self.doubtful.push_back((x, y));
+                        self.doubtful.push_back((h, image_h));
                         continue;
                     }
                     Deferral::WhereVoted(votes) if votes.get(z as usize) == Some(&iz) => {}
@@ -380,9 +425,17 @@ impl Growth {
                     continue;
                 }
             }
-            // The triangle across x → y runs y → x → z.
-            self.queue.push_back((x, z));
-            self.queue.push_back((z, y));
+            // Its edges x → z and z → y, with their images' half-edges: ix → iz and iz → iy
+            // (iz → ix and iy → iz where the map reverses).
+            let next = |j: u32| 3 * across + (k + j) % 3;
+            let image_next = |j: u32| 3 * image_face + (k_image + j) % 3;
+            let (image_xz, image_zy) = if reverses {
+                (image_next(2), image_next(1))
+            } else {
+                (image_next(1), image_next(2))
+            };
+            self.queue.push_back((next(1), image_xz));
+            self.queue.push_back((next(2), image_zy));
         }
     }
 
@@ -1142,6 +1195,35 @@ mod tests {
             .enumerate()
             .map(|(v, w)| if v % 7 == 3 && w % SIDE > 0 { w - 1 } else { w })
             .collect()
+    }
+
+    /// Each half-edge's twin runs the same edge the other way, the twin of the twin is the
+    /// half-edge itself, and exactly the grid's border edges have none.
+    #[test]
+    fn every_inner_half_edge_has_its_reverse_as_twin() {
+        let surface = grid(true);
+        let mesh = Combinatorics::new(surface.fans.len(), surface.triangles());
+        let mut border = 0;
+        for h in 0..mesh.twin.len() as u32 {
+            let (a, b) = mesh.ends(h);
+            match mesh.twin[h as usize] {
+                NONE => {
+                    border += 1;
+                    let on_border = |v: u32| {
+                        [0, SIDE - 1].contains(&(v % SIDE)) || [0, SIDE - 1].contains(&(v / SIDE))
+                    };
+                    assert!(
+                        on_border(a) && on_border(b),
+                        "{a} → {b} inside without a twin"
+                    );
+                }
+                twin => {
+                    assert_eq!(mesh.ends(twin), (b, a));
+                    assert_eq!(mesh.twin[twin as usize], h);
+                }
+            }
+        }
+        assert_eq!(border, 4 * (SIDE as usize - 1));
     }
 
     /// A snapper that snaps several maps of one mesh in turn gives each what a fresh snap
