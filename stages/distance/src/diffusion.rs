@@ -267,10 +267,82 @@ pub fn squared_distance(x: &[f64], y: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// [`squared_distance`] of `x` and `y` where it is below `bound`, else `None`, stopping as
+/// soon as the lanes' partial sums reach `bound`: they never exceed the full sum (each lane
+/// only grows, and rounding keeps the order of sums), so what is kept is the same value to
+/// the bit and what is dropped was no smaller. A walk that only needs the neighbours nearer
+/// than its best skips most of a far one's coordinates.
+pub fn squared_distance_below(x: &[f64], y: &[f64], bound: f64) -> Option<f64> {
+    let mut acc = [0.0; 4];
+    let (xc, xr) = x.as_chunks::<4>();
+    let (yc, yr) = y.as_chunks::<4>();
+    let (xb, xc_rest) = xc.as_chunks::<PARTIAL_CHECK>();
+    let (yb, yc_rest) = yc.as_chunks::<PARTIAL_CHECK>();
+    for (xs, ys) in xb.iter().zip(yb) {
+        for (a, b) in xs.iter().zip(ys) {
+            for l in 0..4 {
+                let d = a[l] - b[l];
+                acc[l] += d * d;
+            }
+        }
+        if (acc[0] + acc[1]) + (acc[2] + acc[3]) >= bound {
+            return None;
+        }
+    }
+    for (a, b) in xc_rest.iter().zip(yc_rest) {
+        for l in 0..4 {
+            let d = a[l] - b[l];
+            acc[l] += d * d;
+        }
+    }
+    let tail: f64 = xr.iter().zip(yr).map(|(a, b)| (a - b) * (a - b)).sum();
+    let d = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+    (d < bound).then_some(d)
+}
+
+/// Chunks of four coordinates between two checks of [`squared_distance_below`]'s partial sum.
+const PARTIAL_CHECK: usize = 4;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use faer::Mat;
+
+    /// The early exit keeps exactly the distances below the bound, each the full sum to the
+    /// bit, on lengths with and without a tail and bounds either side of the distance.
+    #[test]
+    fn a_bounded_distance_is_the_full_one_or_none() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for len in [0, 1, 3, 4, 15, 16, 17, 63, 64, 100, 101] {
+            for _ in 0..50 {
+                let x: Vec<f64> = (0..len).map(|_| next()).collect();
+                let y: Vec<f64> = (0..len).map(|_| next() * 1e-3 + next()).collect();
+                let full = squared_distance(&x, &y);
+                for bound in [
+                    0.0,
+                    full * 0.5,
+                    full,
+                    full.next_up(),
+                    full * 2.0,
+                    f64::INFINITY,
+                ] {
+                    let below = squared_distance_below(&x, &y, bound);
+                    let expected = (full < bound).then_some(full);
+                    assert_eq!(
+                        below.map(f64::to_bits),
+                        expected.map(f64::to_bits),
+                        "len {len}, bound {bound}"
+                    );
+                }
+            }
+        }
+    }
 
     /// A 1-D chain's basis stand-in: eigenvectors as columns with chosen values.
     fn toy() -> (Vec<f64>, Mat<f64>) {

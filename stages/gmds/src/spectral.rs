@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use diffsym_distance::SurfacePoint;
-use diffsym_distance::diffusion::squared_distance;
+use diffsym_distance::diffusion::{squared_distance, squared_distance_below};
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Par, Side};
@@ -97,6 +97,11 @@ impl Rows {
 
     fn squared_distance(&self, v: u32, target: &[f64]) -> f64 {
         squared_distance(self.row(v, target.len()), target)
+    }
+
+    /// [`Rows::squared_distance`] where it is below `bound` ([`squared_distance_below`]).
+    fn squared_distance_below(&self, v: u32, target: &[f64], bound: f64) -> Option<f64> {
+        squared_distance_below(self.row(v, target.len()), target, bound)
     }
 }
 
@@ -617,8 +622,7 @@ fn descend_from_neighbours(
     let mut best = rows.squared_distance(start, target);
     for u in surface.neighbours(v) {
         let candidate = images[u as usize];
-        let d = rows.squared_distance(candidate, target);
-        if d < best {
+        if let Some(d) = rows.squared_distance_below(candidate, target, best) {
             best = d;
             start = candidate;
         }
@@ -647,8 +651,7 @@ fn descend(rows: &Rows, surface: &Surface, target: &[f64], start: u32) -> (u32, 
             if w == from || surface.neighbours(from).any(|u| u == w) {
                 continue;
             }
-            let d = rows.squared_distance(w, target);
-            if d < best {
+            if let Some(d) = rows.squared_distance_below(w, target, best) {
                 best = d;
                 next = w;
             }
