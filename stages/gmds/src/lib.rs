@@ -1048,7 +1048,7 @@ fn extend_and_polish(
     )
     .map_err(|e| GmdsError::BadInput(e.to_string()))?;
     let clock = Instant::now();
-    let mut snapper = Snapper::new(surface, polished.image_vertex.len());
+    let mut snapper = Snapper::new(surface);
     let snap = snapper.snap(&polished.image_vertex);
     let snapped = snap.fraction();
     // The snapped vertices are exact: a functional map fitted with them places the others
@@ -1151,7 +1151,7 @@ const SNAP_ROUNDS: usize = 3;
 /// ([`snap_to_triangulation`]): the vertices it newly snaps join the fixed ones with their
 /// combinatorial images and the others are placed again from their placed images, until a
 /// round snaps none (at most [`SNAP_ROUNDS`]). A newly snapped vertex is fixed only where its
-/// image has its valence and boundary status ([`snap::alike_images`]): near a seam
+/// image has its valence and boundary status ([`Snapper::alike_images`]): near a seam
 /// triangulated differently the snap of a placed map otherwise fixes images a ring off (16 of
 /// 107 on the seamed grid of the test
 /// `the_triangulation_map_places_its_unreached_vertices_whatever_the_second_start`). Returned
@@ -1323,7 +1323,7 @@ pub fn triangulation_dense_map(
         eigenvectors,
         mass,
         positions,
-        &mut Snapper::new(surface, found.image_vertex.len()),
+        &mut Snapper::new(surface),
         sources,
         &found.image_vertex,
         &found.snapped,

@@ -643,16 +643,7 @@ impl Rings {
     }
 }
 
-/// Per vertex of `surface`, whether `image_vertex` sends it to a vertex of its own valence and
-/// boundary status (the signature the snap's steps compare), as any image under an
-/// automorphism of the triangulation must be.
-pub fn alike_images(surface: &Surface, image_vertex: &[u32]) -> Vec<bool> {
-    alike_under(
-        &Combinatorics::new(image_vertex.len(), surface.triangles()),
-        image_vertex,
-    )
-}
-
+/// [`Snapper::alike_images`] on the combinatorics `mesh`.
 fn alike_under(mesh: &Combinatorics<'_>, image_vertex: &[u32]) -> Vec<bool> {
     image_vertex
         .iter()
@@ -666,7 +657,7 @@ fn alike_under(mesh: &Combinatorics<'_>, image_vertex: &[u32]) -> Vec<bool> {
 /// the triangulation has one; see the module's documentation. [`Snapper`] snaps several maps
 /// of one mesh, growing each region once.
 pub fn snap_to_triangulation(surface: &Surface, image_vertex: &[u32]) -> Snapped {
-    Snapper::new(surface, image_vertex.len()).snap(image_vertex)
+    Snapper::with_vertices(surface, image_vertex.len()).snap(image_vertex)
 }
 
 /// Most regions a [`Snapper`] keeps, two maps' worth: a region of a 50,000-vertex mesh takes
@@ -691,8 +682,13 @@ pub struct Snapper<'a> {
 }
 
 impl<'a> Snapper<'a> {
-    /// A snapper for maps of the `n` vertices of `surface`.
-    pub fn new(surface: &'a Surface, n: usize) -> Self {
+    /// A snapper for maps of the vertices of `surface`.
+    pub fn new(surface: &'a Surface) -> Self {
+        Self::with_vertices(surface, surface.fans.len())
+    }
+
+    /// A snapper for maps of `n` vertices on the triangles of `surface`.
+    fn with_vertices(surface: &'a Surface, n: usize) -> Self {
         let triangles = surface.triangles();
         Self {
             surface,
@@ -732,10 +728,13 @@ impl<'a> Snapper<'a> {
         self.surface
     }
 
-    /// [`alike_images`] of `image_vertex`, on this snapper's mesh.
+    /// Per vertex, whether `image_vertex` sends it to a vertex of its own valence and boundary
+    /// status (the signature the snap's steps compare), as any image under an automorphism of
+    /// the triangulation must be.
     pub fn alike_images(&self, image_vertex: &[u32]) -> Vec<bool> {
         if image_vertex.len() != self.growth.image.len() {
-            return alike_images(self.surface, image_vertex);
+            let mesh = Combinatorics::new(image_vertex.len(), self.surface.triangles());
+            return alike_under(&mesh, image_vertex);
         }
         alike_under(&self.mesh, image_vertex)
     }
@@ -744,7 +743,7 @@ impl<'a> Snapper<'a> {
     pub fn snap(&mut self, image_vertex: &[u32]) -> Snapped {
         let n = image_vertex.len();
         if n != self.growth.image.len() {
-            return Snapper::new(self.surface, n).snap(image_vertex);
+            return Snapper::with_vertices(self.surface, n).snap(image_vertex);
         }
         let surface = self.surface;
         let triangles = surface.triangles();
@@ -1245,7 +1244,7 @@ mod tests {
         let transpose = near(&|i, j| (j, i));
         let half_turn = near(&|i, j| (SIDE - 1 - i, SIDE - 1 - j));
         let maps = [transpose.clone(), half_turn, transpose];
-        let mut snapper = Snapper::new(&surface, maps[0].len());
+        let mut snapper = Snapper::new(&surface);
         let mut grown = Vec::new();
         let mut snaps = Vec::new();
         for map in &maps {
