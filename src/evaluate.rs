@@ -19,7 +19,7 @@ use faer::Par;
 /// The command line of `diffsym eval`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// Results folder of `diffsym run` (OUT/<mesh-id>/summary.json with best.corr or map.txt).
+    /// Results folder of `diffsym run` (`OUT/<mesh-id>/summary.json` with `best.corr` or `map.txt`).
     #[arg(required_unless_present = "mesh", conflicts_with = "mesh")]
     pub results: Option<PathBuf>,
     /// One mesh to score instead of a folder (with --map, and --truth or --data).

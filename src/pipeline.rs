@@ -251,7 +251,7 @@ pub struct SymmetrySummary {
     /// Whether GMDS refined it into a dense map (in `maps.arrow`).
     pub refined: bool,
     /// For a symmetry GMDS screened: how far its screened map is from a functional isometry
-    /// ([`diffsym_gmds::functional_residual`]); the refined ones are those with the lowest.
+    /// ([`diffsym_search::spectral::functional_residual`]); the refined ones are those with the lowest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub functional_residual: Option<f64>,
     /// What GMDS did, for a refined symmetry.

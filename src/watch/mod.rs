@@ -4,7 +4,7 @@
 //! rescan (events can be missed or coalesced), signals and the HTTP endpoints. Files that are
 //! stable (size and mtime unchanged for the settle window, see [`settle`]) are hashed,
 //! recorded as accepted in the [`journal`] and handed over a channel to the same stage
-//! pipeline as `diffsym run` ([`pipeline::run_stream`]), whose CPU stages keep their own
+//! pipeline as `diffsym run` ([`crate::pipeline::run_stream`]), whose CPU stages keep their own
 //! threads. Each outcome is journaled as finished; after a crash the accepted-but-unfinished
 //! files are processed again at start, and since outputs are written atomically and keyed
 //! by content, each accepted file finishes exactly once.

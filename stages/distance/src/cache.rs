@@ -63,7 +63,7 @@ impl DistanceMatrix {
         self.size == 0
     }
 
-    /// d(points[i], points[j]).
+    /// `d(points[i], points[j])`.
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[i * self.size + j]
     }

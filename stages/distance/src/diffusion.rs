@@ -7,7 +7,7 @@
 //! term relative to the first kept one, e^{-2λ_k t}, is reported as the truncation weight.
 //!
 //! Several times: the embeddings are concatenated, each scaled by its root-mean-square
-//! distance, d² = Σ_s d_{t_s}² / (S · E[d_{t_s}²]) with E[d_t²] = 2 Σ_{i≥1} e^{-2λ_i t} (the
+//! distance, d² = Σ_s d_{t_s}² / (S · E\[d_{t_s}²\]) with E\[d_t²\] = 2 Σ_{i≥1} e^{-2λ_i t} (the
 //! mean of d_t² over pairs of points drawn by area, for A-orthonormal φ). Each scale then
 //! weighs the same and the result is still a Euclidean, hence true, metric. A single time
 //! is eq. 4 unscaled.
@@ -46,12 +46,12 @@ pub struct TimeScale {
     /// Diffusion time t.
     pub t: f64,
     /// Factor applied to this scale's coordinates (1 for a single time; otherwise
-    /// 1/√(S · E[d_t²])).
+    /// 1/√(S · E\[d_t²\])).
     pub weight: f64,
     /// e^{-2λ_k t} for the largest eigenvalue λ_k in the basis: the weight of the first
     /// dropped term of eq. 4 (the first kept one weighs about 1).
     pub truncation_weight: f64,
-    /// √E[d_t²] = √(2 Σ_{i≥1} e^{-2λ_i t}): the root-mean-square diffusion distance between
+    /// √E\[d_t²\] = √(2 Σ_{i≥1} e^{-2λ_i t}): the root-mean-square diffusion distance between
     /// two area-random points, unscaled.
     pub rms_distance: f64,
 }

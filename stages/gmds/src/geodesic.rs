@@ -1,6 +1,6 @@
 //! GMDS in the geodesic metric (`--metric geodesic`, sec. 5.3), as the original GMDS does
 //! it: the distance between two surface points is interpolated from the geodesic distances
-//! of their triangles' corners, d(y_i, y_j) ≈ Σ_a Σ_b u_i[a] u_j[b] d(c_i[a], c_j[b]) (u the
+//! of their triangles' corners, `d(y_i, y_j) ≈ Σ_a Σ_b u_i[a] u_j[b] d(c_i[a], c_j[b])` (u the
 //! barycentric weights, c the corners). With the other images fixed, the stress of eq. 22 is
 //! then a convex quadratic in one image's weights, minimised exactly over its triangle and
 //! the triangles beside it; one image after another (Gauss-Seidel), so the stress never

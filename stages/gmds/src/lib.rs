@@ -1291,7 +1291,7 @@ fn place_nearer_isometry(
 /// ([`place_free_vertices`] on the eigenbasis `eigenvectors`, orthonormal under `mass`),
 /// starting from the nearest reached vertex's image, with `second_start` (another map's
 /// image of every vertex) also from there, and from a functional start (as in
-/// [`place_nearer_isometry`], which also regrows the islands and settles the free vertices
+/// `place_nearer_isometry`, which also regrows the islands and settles the free vertices
 /// against the vertex `positions`): the placement nearest a functional isometry
 /// ([`nearest_isometry`]) is kept. Why several: on david1's glued copy the triangulation reaches
 /// only 0.65 of the vertices and the rest, started from their nearest reached images, scored

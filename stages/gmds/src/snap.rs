@@ -963,11 +963,11 @@ const SEARCH_LONGER: usize = 8;
 /// triangle of the mesh is tried as the image of a few seed triangles. Each seed's best trial
 /// grows over its own piece of symmetric triangulation only (never across a step whose
 /// valences differ, so not past a glued contact or a seam); the seeds' pieces are joined in
-/// seed order where they agree with those before them ([`PIECES_AGREE`]), and a seed inside
+/// seed order where they agree with those before them (`PIECES_AGREE`), and a seed inside
 /// what is joined already is skipped.
 /// Returned as [`snap_to_triangulation`] leaves a map: the joined vertices snapped, every
 /// other one given the image of the nearest snapped vertex. `None` when the pieces reach
-/// less than [`SEARCH_LEAST`] of the vertices (a mesh whose halves are triangulated
+/// less than `SEARCH_LEAST` of the vertices (a mesh whose halves are triangulated
 /// differently).
 pub fn triangulation_reflection(surface: &Surface) -> Option<Snapped> {
     let n = surface.fans.len();
@@ -1098,7 +1098,7 @@ pub fn triangulation_reflection(surface: &Surface) -> Option<Snapped> {
     })
 }
 
-/// Whether `piece` agrees with the images joined so far ([`PIECES_AGREE`]): a reflection is
+/// Whether `piece` agrees with the images joined so far (`PIECES_AGREE`): a reflection is
 /// an involution, so where the piece sends a vertex into what is joined, the joined image
 /// there must be that vertex again (or a neighbour of it). Measured: the wrong pieces (on
 /// regular patches of TOSCA horse1 and david1, 44-169 vertices) send all their images into
