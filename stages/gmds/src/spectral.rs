@@ -45,6 +45,11 @@ pub struct SpectralParams {
     /// Measured (`diffsym run` + `diffsym eval` over TOSCA and SHREC'16): 2 rounds took the
     /// TOSCA median d_C from 0.0050 to 0.0046 and the kids' (01-14) from 0.0169 to 0.0123
     /// (before the snap's last growth from its accepted vertices); 4 rounds: 0.0044, 0.0123.
+    /// 3 rounds, measured again on the current stages (`diffsym run` on the 27 shared meshes
+    /// and centaur2's glued copy, Euclidean error to the true partners over every vertex, in
+    /// √area): median 0.00190 → 0.00186, 11 better and 9 worse (the worst david1 0.00202 →
+    /// 0.00213), and the glued copy 0.00901 → 0.00734, its glued hand placed (140 vertices
+    /// more than 0.1·√area off → 0); 4 rounds: median 0.00193, the glued copy 0.00754.
     pub free_rounds: usize,
 }
 
@@ -54,7 +59,7 @@ impl Default for SpectralParams {
             first: 30,
             step: 5,
             vertex_rounds: 3,
-            free_rounds: 2,
+            free_rounds: 3,
         }
     }
 }

@@ -801,10 +801,11 @@ fn a_functional_start_carries_the_fixed_part_into_a_region_left_on_itself() {
     eprintln!(
         "region vertices exact: from their own images {own:.3}; the functional start {started:.3}, placed from it {placed:.3}"
     );
-    // Measured: 0.547 from their own images (their neighbours' carry the rim inwards),
-    // 0.998 the functional start, 1.000 placed from it.
-    assert!(own < 0.6, "{own}");
-    assert!(placed > 0.95, "{placed}");
+    // Measured: 0.880 from their own images (each of the three rounds, their neighbours'
+    // images carry the rim a band further inwards: 0.547 after two), 0.998 the functional
+    // start, 1.000 placed from it.
+    assert!(own < 0.93, "{own}");
+    assert!(placed > 0.99, "{placed}");
     // The fixed vertices keep their images.
     assert!(
         (0..n)
