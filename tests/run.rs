@@ -622,12 +622,12 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
 /// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
 /// ≤ 0.005 over TOSCA (measured 0.0020, largest michael2 0.0110) and ≤ 0.01 over the glued
-/// kids 01-14 (measured 0.0018), and no mesh above 0.05 (kid12 0.0027 and david1 0.0013
+/// kids 01-14 (measured 0.0018), and no mesh above 0.05 (kid12 0.0029 and david1 0.0014
 /// through the triangulation's own reflection, where no candidate's dense map was
 /// confirmed). Then the run's ranking, from the same run: the symmetry that `summary.json`
 /// lists first after the identity is the best dense map, and it is the reflection (most of
 /// its representatives' images within 0.1·√area of their true partners) on every TOSCA mesh
-/// and every kid; of their representatives 97 % (TOSCA, 116 of 120) and 98 % (kids, 135 of
+/// and every kid; of their representatives 97 % (TOSCA, 116 of 120) and 97 % (kids, 134 of
 /// 138) lie within 0.05·√area, and ≥ 90 % of a mesh's own on 10 of the 12 TOSCA meshes (not
 /// michael1, michael2: 8 of 10) and 14 of the 15 kids (not kid13: 8 of 10).
 #[test]
@@ -722,7 +722,7 @@ fn tosca_and_glued_kids_dense_maps_hold_their_measured_accuracy() {
     assert_eq!((tosca_meshes, kid_meshes), (12, 15));
     assert_eq!(tosca_first, 12, "{tosca_lines:#?}");
     assert_eq!(kids_first, 15, "{kid_lines:#?}");
-    // The target: ≥ 90 % of those meshes' representatives (measured 0.967 and 0.978).
+    // The target: ≥ 90 % of those meshes' representatives (measured 0.967 and 0.971).
     assert!(
         tosca_pooled >= 0.9 && kids_pooled >= 0.9,
         "{tosca_pooled} {kids_pooled}"

@@ -50,6 +50,7 @@ pub struct SpectralParams {
     /// √area): median 0.00190 → 0.00186, 11 better and 9 worse (the worst david1 0.00202 →
     /// 0.00213), and the glued copy 0.00901 → 0.00734, its glued hand placed (140 vertices
     /// more than 0.1·√area off → 0); 4 rounds: median 0.00193, the glued copy 0.00754.
+    /// The third round costs david1's GMDS stage 1.17× (36.2 s against 31.0 s).
     pub free_rounds: usize,
 }
 
