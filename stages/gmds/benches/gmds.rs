@@ -8,6 +8,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diffsym_distance::{DiffusionEmbedding, SurfacePoint};
+use diffsym_gmds::anchors::place_by_anchors;
 use diffsym_gmds::{
     FUNCTIONAL_START_EIGENFUNCTIONS, GmdsParams, SpectralParams, Surface, dense_map,
     extend_to_vertices, functional_start, nearest_vertex, place_free_vertices, refine,
@@ -133,6 +134,23 @@ fn gmds(c: &mut Criterion) {
                         Par::Seq,
                     )
                     .unwrap()
+                })
+            });
+            let (placed, _) = place_free_vertices(
+                basis.vectors.as_ref(),
+                &operators.mass,
+                &surface,
+                &snapped.image_vertex,
+                &snapped.snapped,
+                None,
+                &SpectralParams::default(),
+                Par::Seq,
+            )
+            .unwrap();
+            group.bench_function("free vertices placed by their anchors, N=1000", |b| {
+                b.iter(|| {
+                    let mut images = placed.clone();
+                    place_by_anchors(&surface, &mesh.positions, &mut images, &snapped.snapped)
                 })
             });
             group.bench_function("functional start after the snap, N=1000", |b| {

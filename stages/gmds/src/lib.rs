@@ -18,6 +18,7 @@
 
 use std::time::Instant;
 
+pub mod anchors;
 pub mod choice;
 pub mod geodesic;
 pub mod islands;
@@ -961,7 +962,8 @@ pub struct DenseMap {
 /// triangulation's own symmetry where the mesh has one ([`snap_to_triangulation`]) and
 /// places the vertices left free again with the snapped ones as evidence
 /// ([`place_free_vertices`]), regrows the map's islands from their rims
-/// ([`islands::regrow_islands`]) and settles the free vertices locally
+/// ([`islands::regrow_islands`]), places the free vertices by the rigid motion of the snapped
+/// ones around them ([`anchors::place_by_anchors`]) and settles them locally
 /// ([`settle::settle_free_vertices`]); where nothing snaps (a mesh whose halves are
 /// triangulated differently, as every scan is) it polishes the map further with each
 /// vertex walking from its neighbours' images too ([`polish_from_neighbours`]).
@@ -1161,10 +1163,13 @@ const SNAP_ROUNDS: usize = 3;
 /// most of the growth in the first round, a little in the second; kid12 0.0046 → 0.0035,
 /// horse1's glued copy 0.0099 → 0.0045). Last, the map's islands are regrown from their
 /// rims against the vertex `positions` ([`islands::regrow_islands`]; a regrown vertex is free
-/// from then on, snapped or not), and the free vertices are settled locally
-/// ([`settle::settle_free_vertices`]; measured on the 27 shared meshes and the 12 glued TOSCA
-/// copies, Euclidean error over every vertex: kids' median 0.00205 → 0.00175, TOSCA's
-/// 0.00447 → 0.00425, the glued copies' 0.00538 → 0.00507, none worse).
+/// from then on, snapped or not), the free vertices are placed by the rigid motion of the
+/// fixed ones around them ([`anchors::place_by_anchors`]; table 1's GMDS maps of kid08 and
+/// kid11, diffusion metric: d_C 0.00144 → 0.00056 and 0.00108 → 0.00038, their glued mouths
+/// placed) and settled locally ([`settle::settle_free_vertices`]; measured on the 27 shared
+/// meshes and the 12 glued TOSCA copies, Euclidean error over every vertex: kids' median
+/// 0.00205 → 0.00175, TOSCA's 0.00447 → 0.00425, the glued copies' 0.00538 → 0.00507, none
+/// worse).
 // Every argument is a different piece of one map's data; a struct around them would only
 // move the list.
 #[allow(clippy::too_many_arguments)]
@@ -1267,13 +1272,15 @@ fn place_nearer_isometry(
         placed = place_from_starts(&images, &fixed, None)?;
     }
     // The islands regrown from their rims ([`islands::regrow_islands`]), snapped vertices
-    // too, which then are free; then the free vertices settled locally
+    // too, which then are free; then the free vertices placed by their anchors' rigid motion
+    // ([`anchors::place_by_anchors`]) and settled locally
     // ([`settle::settle_free_vertices`]). A vertex that moves lands on its new image vertex.
     let (mut image_vertex, mut vertices, residual) = placed;
     let placed_images = image_vertex.clone();
     for v in islands::regrow_islands(surface, positions, &mut image_vertex).vertices {
         fixed[v as usize] = false;
     }
+    anchors::place_by_anchors(surface, positions, &mut image_vertex, &fixed);
     settle::settle_free_vertices(surface, positions, &mut image_vertex, &fixed);
     for (v, (&settled, &placed)) in image_vertex.iter().zip(&placed_images).enumerate() {
         if settled != placed {
