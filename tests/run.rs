@@ -622,7 +622,7 @@ fn read_summary(dir: &std::path::Path) -> serde_json::Value {
 /// The dense maps' accuracy over the shared TOSCA and SHREC'16 sets, as `diffsym run` then
 /// `diffsym eval` measure it (the README's accuracy table): the targets of median d_C
 /// ≤ 0.005 over TOSCA (measured 0.0020, largest michael2 0.0110) and ≤ 0.01 over the glued
-/// kids 01-14 (measured 0.0018), and no mesh above 0.05 (kid12 0.0029 and david1 0.0014
+/// kids 01-14 (measured 0.0009), and no mesh above 0.05 (kid12 0.0023 and david1 0.0013
 /// through the triangulation's own reflection, where no candidate's dense map was
 /// confirmed). Then the run's ranking, from the same run: the symmetry that `summary.json`
 /// lists first after the identity is the best dense map, and it is the reflection (most of

@@ -83,7 +83,16 @@ pub fn place_by_anchors(
     let mut anchors: Vec<(u32, f64)> = Vec::new();
     let mut targets: Vec<(u32, [f64; 3])> = Vec::new();
     let (mut few, mut loose) = (0usize, 0usize);
+    // A vertex with no fixed vertex within the radius has none to fit: the one search from
+    // every fixed vertex at once spares it a whole ball (on david1, whose glued copy's snap
+    // leaves most of the body free, these were most of the cost). The margin keeps a vertex
+    // whose only anchors lie at the radius, up to rounding.
+    let nearest_fixed = ball.distances_to(surface, positions, fixed, radius);
     for v in (0..n as u32).filter(|&v| !fixed[v as usize]) {
+        if nearest_fixed[v as usize] > radius * (1.0 + 1e-9) {
+            few += 1;
+            continue;
+        }
         anchors.clear();
         ball.grow(surface, positions, v, radius, |u, d| {
             if fixed[u as usize] {
@@ -281,6 +290,36 @@ impl Ball {
         }
     }
 
+    /// Every vertex's distance along the edges to the nearest `sources` vertex, infinite
+    /// beyond `radius`.
+    fn distances_to(
+        &mut self,
+        surface: &Surface,
+        positions: &[[f64; 3]],
+        sources: &[bool],
+        radius: f64,
+    ) -> Vec<f64> {
+        let mut distance = vec![f64::INFINITY; sources.len()];
+        self.heap.clear();
+        for (v, _) in sources.iter().enumerate().filter(|(_, s)| **s) {
+            distance[v] = 0.0;
+            self.heap.push((Reverse(Ordered(0.0)), v as u32));
+        }
+        while let Some((Reverse(Ordered(d)), u)) = self.heap.pop() {
+            if d > distance[u as usize] {
+                continue;
+            }
+            for w in surface.neighbours(u) {
+                let next = d + chord(positions, u, w);
+                if next <= radius && next < distance[w as usize] {
+                    distance[w as usize] = next;
+                    self.heap.push((Reverse(Ordered(next)), w));
+                }
+            }
+        }
+        distance
+    }
+
     /// Calls `visit(u, d)` once for every vertex u within `radius` of `source` along the
     /// edges, nearest first, d its distance, until it returns true.
     fn grow(
@@ -388,6 +427,35 @@ mod tests {
         let changed = place_by_anchors(&surface, &positions, &mut images, &fixed);
         assert_eq!(changed, 16);
         assert_eq!(images, truth, "every free vertex back on the mirror");
+    }
+
+    /// The search from every fixed vertex at once gives each vertex the distance to its
+    /// nearest one that a ball from the vertex itself finds, infinite beyond the radius.
+    #[test]
+    fn the_distance_to_the_nearest_fixed_vertex_is_the_balls() {
+        let side = 20;
+        let (positions, triangles) = grid(side);
+        let surface = Surface::new(positions.len(), &triangles);
+        let n = positions.len();
+        let fixed: Vec<bool> = (0..n).map(|v| v % 37 == 0 || v == 210).collect();
+        let radius = 4.5;
+        let mut ball = Ball::new(n);
+        let nearest = ball.distances_to(&surface, &positions, &fixed, radius);
+        for v in 0..n as u32 {
+            let mut first = f64::INFINITY;
+            ball.grow(&surface, &positions, v, radius, |u, d| {
+                if fixed[u as usize] {
+                    first = d;
+                }
+                fixed[u as usize]
+            });
+            let got = nearest[v as usize];
+            assert!(
+                (got - first).abs() < 1e-12 || (got.is_infinite() && first.is_infinite()),
+                "vertex {v}: {got} against {first}"
+            );
+        }
+        assert!(nearest.iter().any(|d| d.is_infinite()) && nearest.iter().any(|&d| d > 2.0));
     }
 
     /// Without anchors nothing moves, and fixed vertices never do.
