@@ -19,9 +19,11 @@ use crate::Surface;
 use crate::settle::chord;
 
 /// Radius of the neighbourhood whose fixed vertices set a free vertex's motion, in units of
-/// √area (surface distance along the edges). Measured on kid08's placed map, mean error to
-/// the true partners over every vertex, in √area (0.0018 as placed): 0.05 gave 0.00103, 0.10
-/// gave 0.00059 and 0.15 gave 0.00068.
+/// √area (surface distance along the edges). Measured on kid08's placed map with every fixed
+/// vertex within the radius as an anchor (a prototype of this fit, before the nearest
+/// [`NEAREST_ANCHORS`] and the misfit bound), mean Euclidean error to the true partners over
+/// every vertex, in √area (0.0018 as placed): 0.05 gave 0.00103, 0.10 gave 0.00059 and 0.15
+/// gave 0.00068.
 pub const ANCHOR_RADIUS: f64 = 0.1;
 
 /// Fewest fixed vertices in the neighbourhood for the motion to be fitted: a rigid motion has
@@ -50,18 +52,22 @@ pub const FIT_TOLERANCE: f64 = 0.5;
 pub const CANDIDATE_RINGS: usize = 8;
 
 /// Most windows of [`CANDIDATE_RINGS`] a free vertex walks through towards its anchors' image
-/// of it.
+/// of it. Measured with every fixed vertex within the radius as an anchor, table 1's GMDS maps
+/// (d_C, diffusion / geodesic): one window left kid07 at 0.00150 / 0.00143, four took it to
+/// 0.00141 / 0.00141 (kid08 and kid11 the same to 0.00001; kid12 0.00329 → 0.00344 in both).
 pub const ANCHOR_WALKS: usize = 4;
 
 /// Places each free vertex of `image_vertex` (those not `fixed`) on the mesh `surface` with
-/// vertex `positions` by its anchors: the fixed vertices within [`ANCHOR_RADIUS`]·√area along
-/// the edges, weighted by exp(−(2d/r)²) of their distance d. The rigid motion (an orthogonal
-/// map and a shift, reflections included) that carries them nearest their images in the least
-/// squares sense (weighted Kabsch fit) moves the free vertex to a point in space, and of the
-/// vertices within [`CANDIDATE_RINGS`] of its current image the nearest that point becomes
-/// its image. A vertex with fewer than [`MIN_ANCHORS`] anchors keeps its image. Every free
-/// vertex is placed from the fixed ones alone, so the order does not matter. Returns how many
-/// images changed.
+/// vertex `positions` by its anchors: its [`NEAREST_ANCHORS`] nearest fixed vertices along
+/// the edges within [`ANCHOR_RADIUS`]·√area, weighted by exp(−(2d/D)²) of their distance d
+/// (D the farthest one's). The rigid motion (an orthogonal map and a shift, reflections
+/// included) that carries them nearest their images in the least squares sense (weighted
+/// Kabsch fit) moves the free vertex to a point in space; where the motion carries the
+/// anchors to within [`FIT_TOLERANCE`] median edges of their images (root mean square), the
+/// vertex walks, at most [`ANCHOR_WALKS`] times, to the vertex nearest that point within
+/// [`CANDIDATE_RINGS`] of its current image. A vertex with fewer than [`MIN_ANCHORS`]
+/// anchors, or a larger misfit, keeps its image. Every free vertex is placed from the fixed
+/// ones alone, so the order does not matter. Returns how many images changed.
 pub fn place_by_anchors(
     surface: &Surface,
     positions: &[[f64; 3]],
