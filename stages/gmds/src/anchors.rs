@@ -116,7 +116,6 @@ pub fn place_by_anchors(
             None => few += 1,
         }
     }
-    let mut changed = vec![false; n];
     for walk in 0..ANCHOR_WALKS {
         let mut moved = 0;
         for &(v, target) in &targets {
@@ -134,7 +133,6 @@ pub fn place_by_anchors(
             }
             if best.1 != current {
                 image_vertex[v as usize] = best.1;
-                changed[v as usize] = true;
                 moved += 1;
             }
         }
@@ -147,10 +145,10 @@ pub fn place_by_anchors(
             break;
         }
     }
-    let changed = changed
+    // Only the vertices with a target move; one that walked away and back is unchanged.
+    let changed = targets
         .iter()
-        .zip(image_vertex.iter().zip(&images))
-        .filter(|&(&c, (a, b))| c && a != b)
+        .filter(|&&(v, _)| image_vertex[v as usize] != images[v as usize])
         .count();
     tracing::debug!(
         changed,
