@@ -83,34 +83,18 @@ pub fn place_by_anchors(
     }
     let radius = ANCHOR_RADIUS * surface_area(surface, positions).sqrt();
     let tolerance = FIT_TOLERANCE * median_edge(surface, positions);
-    let mut ball = Ball::new(n);
     let mut rings = Rings::new(n);
     let images = image_vertex.to_vec();
-    let mut anchors: Vec<(u32, f64)> = Vec::new();
+    let nearest = NearestFixed::search(surface, positions, fixed, NEAREST_ANCHORS, radius);
     let mut targets: Vec<(u32, [f64; 3])> = Vec::new();
     let (mut few, mut loose) = (0usize, 0usize);
-    // A vertex with no fixed vertex within the radius has none to fit: the one search from
-    // every fixed vertex at once spares it a whole ball (on david1, whose glued copy's snap
-    // leaves most of the body free, these were most of the cost). The margin keeps a vertex
-    // whose only anchors lie at the radius, up to rounding.
-    let nearest_fixed = ball.distances_to(surface, positions, fixed, radius);
     for v in (0..n as u32).filter(|&v| !fixed[v as usize]) {
-        if nearest_fixed[v as usize] > radius * (1.0 + 1e-9) {
-            few += 1;
-            continue;
-        }
-        anchors.clear();
-        ball.grow(surface, positions, v, radius, |u, d| {
-            if fixed[u as usize] {
-                anchors.push((u, d));
-            }
-            anchors.len() >= NEAREST_ANCHORS
-        });
+        let anchors = nearest.of(v);
         if anchors.len() < MIN_ANCHORS {
             few += 1;
             continue;
         }
-        match rigid_image(positions, &anchors, &images, v) {
+        match rigid_image(positions, anchors, &images, v) {
             Some((target, misfit)) if misfit <= tolerance => targets.push((v, target)),
             Some(_) => loose += 1,
             None => few += 1,
@@ -260,11 +244,73 @@ fn surface_area(surface: &Surface, positions: &[[f64; 3]]) -> f64 {
         .sum()
 }
 
-/// A bounded Dijkstra over the edges, reusing its arrays from one source to the next.
-struct Ball {
-    distance: Vec<f64>,
-    touched: Vec<u32>,
-    heap: BinaryHeap<(Reverse<Ordered>, u32)>,
+/// Every vertex's nearest fixed vertices along the edges, found for all vertices in one
+/// search: a Dijkstra over (vertex, fixed vertex) labels from every fixed vertex at once, each
+/// vertex keeping the first `k` fixed vertices that reach it. One of a vertex's `k` nearest
+/// is among the `k` nearest of the neighbour its shortest path leaves by (were it not, that
+/// neighbour's `k` nearer ones would be nearer the vertex too), so every label a vertex keeps
+/// spreads on and no other need. On david1, where the snap leaves half the body free, a ball
+/// grown from each free vertex until it met its anchors took 8 s per map of its GMDS stage.
+struct NearestFixed {
+    /// Vertex v's labels, nearest first: `labels[v * k..v * k + count[v]]`.
+    labels: Vec<(u32, f64)>,
+    count: Vec<u32>,
+    k: usize,
+}
+
+/// A label on its way: the distance it has come, the vertex it reached and the fixed vertex it
+/// came from; ordered nearest first (then by vertex and source, so the search is the same
+/// on every run).
+type Label = Reverse<(Ordered, u32, u32)>;
+
+impl NearestFixed {
+    /// The `k` nearest `fixed` vertices of every vertex of `surface` with vertex `positions`,
+    /// within `radius` along the edges.
+    fn search(
+        surface: &Surface,
+        positions: &[[f64; 3]],
+        fixed: &[bool],
+        k: usize,
+        radius: f64,
+    ) -> Self {
+        let n = fixed.len();
+        let mut labels = vec![(0u32, 0.0f64); n * k];
+        let mut count = vec![0u32; n];
+        let has = |labels: &[(u32, f64)], count: &[u32], v: u32, source: u32| {
+            let start = v as usize * k;
+            labels[start..start + count[v as usize] as usize]
+                .iter()
+                .any(|&(u, _)| u == source)
+        };
+        let mut heap: BinaryHeap<Label> = (0..n as u32)
+            .filter(|&v| fixed[v as usize])
+            .map(|v| Reverse((Ordered(0.0), v, v)))
+            .collect();
+        while let Some(Reverse((Ordered(d), v, source))) = heap.pop() {
+            let kept = count[v as usize] as usize;
+            if kept >= k || has(&labels, &count, v, source) {
+                continue;
+            }
+            labels[v as usize * k + kept] = (source, d);
+            count[v as usize] += 1;
+            for w in surface.neighbours(v) {
+                let next = d + chord(positions, v, w);
+                if next <= radius
+                    && (count[w as usize] as usize) < k
+                    && !has(&labels, &count, w, source)
+                {
+                    heap.push(Reverse((Ordered(next), w, source)));
+                }
+            }
+        }
+        Self { labels, count, k }
+    }
+
+    /// Vertex `v`'s nearest fixed vertices with their distances, nearest first.
+    fn of(&self, v: u32) -> &[(u32, f64)] {
+        let start = v as usize * self.k;
+        &self.labels[start..start + self.count[v as usize] as usize]
+    }
 }
 
 /// An f64 ordered by `total_cmp`, for the heap.
@@ -282,84 +328,6 @@ impl PartialOrd for Ordered {
 impl Ord for Ordered {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
-    }
-}
-
-impl Ball {
-    fn new(n: usize) -> Self {
-        Self {
-            distance: vec![f64::INFINITY; n],
-            touched: Vec::new(),
-            heap: BinaryHeap::new(),
-        }
-    }
-
-    /// Every vertex's distance along the edges to the nearest `sources` vertex, infinite
-    /// beyond `radius`.
-    fn distances_to(
-        &mut self,
-        surface: &Surface,
-        positions: &[[f64; 3]],
-        sources: &[bool],
-        radius: f64,
-    ) -> Vec<f64> {
-        let mut distance = vec![f64::INFINITY; sources.len()];
-        self.heap.clear();
-        for (v, _) in sources.iter().enumerate().filter(|(_, s)| **s) {
-            distance[v] = 0.0;
-            self.heap.push((Reverse(Ordered(0.0)), v as u32));
-        }
-        while let Some((Reverse(Ordered(d)), u)) = self.heap.pop() {
-            if d > distance[u as usize] {
-                continue;
-            }
-            for w in surface.neighbours(u) {
-                let next = d + chord(positions, u, w);
-                if next <= radius && next < distance[w as usize] {
-                    distance[w as usize] = next;
-                    self.heap.push((Reverse(Ordered(next)), w));
-                }
-            }
-        }
-        distance
-    }
-
-    /// Calls `visit(u, d)` once for every vertex u within `radius` of `source` along the
-    /// edges, nearest first, d its distance, until it returns true.
-    fn grow(
-        &mut self,
-        surface: &Surface,
-        positions: &[[f64; 3]],
-        source: u32,
-        radius: f64,
-        mut visit: impl FnMut(u32, f64) -> bool,
-    ) {
-        for &u in &self.touched {
-            self.distance[u as usize] = f64::INFINITY;
-        }
-        self.touched.clear();
-        self.heap.clear();
-        self.distance[source as usize] = 0.0;
-        self.touched.push(source);
-        self.heap.push((Reverse(Ordered(0.0)), source));
-        while let Some((Reverse(Ordered(d)), u)) = self.heap.pop() {
-            if d > self.distance[u as usize] {
-                continue;
-            }
-            if visit(u, d) {
-                return;
-            }
-            for w in surface.neighbours(u) {
-                let next = d + chord(positions, u, w);
-                if next <= radius && next < self.distance[w as usize] {
-                    if self.distance[w as usize].is_infinite() {
-                        self.touched.push(w);
-                    }
-                    self.distance[w as usize] = next;
-                    self.heap.push((Reverse(Ordered(next)), w));
-                }
-            }
-        }
     }
 }
 
@@ -433,33 +401,91 @@ mod tests {
         assert_eq!(images, truth, "every free vertex back on the mirror");
     }
 
-    /// The search from every fixed vertex at once gives each vertex the distance to its
-    /// nearest one that a ball from the vertex itself finds, infinite beyond the radius.
+    /// The `k` nearest fixed vertices of one vertex by a Dijkstra from it alone, nearest
+    /// first, within `radius`: what [`NearestFixed`] must find for every vertex at once.
+    fn nearest_by_own_ball(
+        surface: &Surface,
+        positions: &[[f64; 3]],
+        fixed: &[bool],
+        v: u32,
+        k: usize,
+        radius: f64,
+    ) -> Vec<(u32, f64)> {
+        let mut distance = vec![f64::INFINITY; fixed.len()];
+        let mut heap = BinaryHeap::from([Reverse((Ordered(0.0), v))]);
+        distance[v as usize] = 0.0;
+        let mut found = Vec::new();
+        while let Some(Reverse((Ordered(d), u))) = heap.pop() {
+            if d > distance[u as usize] {
+                continue;
+            }
+            if fixed[u as usize] {
+                found.push((u, d));
+                if found.len() == k {
+                    break;
+                }
+            }
+            for w in surface.neighbours(u) {
+                let next = d + chord(positions, u, w);
+                if next <= radius && next < distance[w as usize] {
+                    distance[w as usize] = next;
+                    heap.push(Reverse((Ordered(next), w)));
+                }
+            }
+        }
+        found
+    }
+
+    /// On a jittered grid (so that no two paths tie), the search from every fixed vertex at
+    /// once finds for every vertex the same nearest fixed vertices, at the same distances, as
+    /// a ball grown from the vertex itself; fewer than `k` where the radius holds fewer.
     #[test]
-    fn the_distance_to_the_nearest_fixed_vertex_is_the_balls() {
-        let side = 20;
-        let (positions, triangles) = grid(side);
+    fn every_vertexs_nearest_fixed_vertices_are_its_own_balls() {
+        let side = 24;
+        let (mut positions, triangles) = grid(side);
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        for p in &mut positions {
+            for c in &mut p[..2] {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1);
+                *c += 0.3 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            }
+        }
         let surface = Surface::new(positions.len(), &triangles);
         let n = positions.len();
-        let fixed: Vec<bool> = (0..n).map(|v| v % 37 == 0 || v == 210).collect();
-        let radius = 4.5;
-        let mut ball = Ball::new(n);
-        let nearest = ball.distances_to(&surface, &positions, &fixed, radius);
+        // Fixed: every 7th vertex, and a solid block, so that some vertices meet k anchors
+        // at once and others run out of radius.
+        let fixed: Vec<bool> = (0..n)
+            .map(|v| v % 7 == 0 || (v % side as usize) < 6 && v / (side as usize) < 6)
+            .collect();
+        let (k, radius) = (5, 3.5);
+        let nearest = NearestFixed::search(&surface, &positions, &fixed, k, radius);
+        let (mut full, mut short) = (0, 0);
         for v in 0..n as u32 {
-            let mut first = f64::INFINITY;
-            ball.grow(&surface, &positions, v, radius, |u, d| {
-                if fixed[u as usize] {
-                    first = d;
-                }
-                fixed[u as usize]
-            });
-            let got = nearest[v as usize];
-            assert!(
-                (got - first).abs() < 1e-12 || (got.is_infinite() && first.is_infinite()),
-                "vertex {v}: {got} against {first}"
+            let want = nearest_by_own_ball(&surface, &positions, &fixed, v, k, radius);
+            let got = nearest.of(v);
+            assert_eq!(
+                got.len(),
+                want.len(),
+                "vertex {v}: {got:?} against {want:?}"
             );
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    g.0 == w.0 && (g.1 - w.1).abs() < 1e-12,
+                    "vertex {v}: {got:?} against {want:?}"
+                );
+            }
+            if got.len() == k {
+                full += 1;
+            } else {
+                short += 1;
+            }
         }
-        assert!(nearest.iter().any(|d| d.is_infinite()) && nearest.iter().any(|&d| d > 2.0));
+        assert!(
+            full > 100 && short > 10,
+            "{full} vertices with k anchors, {short} fewer"
+        );
     }
 
     /// Without anchors nothing moves, and fixed vertices never do.
