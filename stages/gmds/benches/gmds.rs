@@ -147,12 +147,27 @@ fn gmds(c: &mut Criterion) {
                 Par::Seq,
             )
             .unwrap();
-            group.bench_function("free vertices placed by their anchors, N=1000", |b| {
-                b.iter(|| {
-                    let mut images = placed.clone();
-                    place_by_anchors(&surface, &mesh.positions, &mut images, &snapped.snapped)
-                })
-            });
+            // The snap of david1's clean map fixes no vertex (nothing for the anchors to do);
+            // those of its glued copies about half. The anchors' two cases: wide free patches
+            // (a free vertex far from its anchors) and free vertices scattered among fixed ones.
+            let n = mesh.positions.len();
+            let wide = free_patches(&surface, n, n / 40, 14);
+            let scattered: Vec<bool> = (0..n).map(|v| v % 4 == 0).collect();
+            for (name, free) in [
+                ("half free in 40 patches", &wide),
+                ("every 4th free", &scattered),
+            ] {
+                let fixed: Vec<bool> = free.iter().map(|&f| !f).collect();
+                group.bench_function(
+                    format!("free vertices placed by their anchors, david1 {name}"),
+                    |b| {
+                        b.iter(|| {
+                            let mut images = placed.clone();
+                            place_by_anchors(&surface, &mesh.positions, &mut images, &fixed)
+                        })
+                    },
+                );
+            }
             group.bench_function("functional start after the snap, N=1000", |b| {
                 b.iter(|| {
                     functional_start(
@@ -195,6 +210,28 @@ fn gmds(c: &mut Criterion) {
         b.iter(|| triangulation_reflection(&surface))
     });
     group.finish();
+}
+
+/// The vertices within `rings` edges of every `stride`-th vertex of an `n`-vertex `surface`.
+fn free_patches(surface: &Surface, n: usize, stride: usize, rings: usize) -> Vec<bool> {
+    let mut free = vec![false; n];
+    let mut front: Vec<u32> = (0..n as u32).step_by(stride.max(1)).collect();
+    for &v in &front {
+        free[v as usize] = true;
+    }
+    for _ in 0..rings {
+        let mut next = Vec::new();
+        for &u in &front {
+            for w in surface.neighbours(u) {
+                if !free[w as usize] {
+                    free[w as usize] = true;
+                    next.push(w);
+                }
+            }
+        }
+        front = next;
+    }
+    free
 }
 
 criterion_group!(benches, gmds);

@@ -85,7 +85,16 @@ pub fn place_by_anchors(
     let tolerance = FIT_TOLERANCE * median_edge(surface, positions);
     let mut rings = Rings::new(n);
     let images = image_vertex.to_vec();
-    let nearest = NearestFixed::search(surface, positions, fixed, NEAREST_ANCHORS, radius);
+    let started = std::time::Instant::now();
+    let nearest = NearestFixed::search(
+        surface,
+        positions,
+        fixed,
+        NEAREST_ANCHORS,
+        radius,
+        BALL_VERTICES,
+    );
+    let search_seconds = started.elapsed().as_secs_f64();
     let mut targets: Vec<(u32, [f64; 3])> = Vec::new();
     let (mut few, mut loose) = (0usize, 0usize);
     for v in (0..n as u32).filter(|&v| !fixed[v as usize]) {
@@ -140,6 +149,8 @@ pub fn place_by_anchors(
         few,
         loose,
         radius,
+        search_seconds,
+        seconds = started.elapsed().as_secs_f64(),
         "free vertices placed by their anchors"
     );
     changed
@@ -244,15 +255,30 @@ fn surface_area(surface: &Surface, positions: &[[f64; 3]]) -> f64 {
         .sum()
 }
 
-/// Every vertex's nearest fixed vertices along the edges, found for all vertices in one
-/// search: a Dijkstra over (vertex, fixed vertex) labels from every fixed vertex at once, each
-/// vertex keeping the first `k` fixed vertices that reach it. One of a vertex's `k` nearest
-/// is among the `k` nearest of the neighbour its shortest path leaves by (were it not, that
-/// neighbour's `k` nearer ones would be nearer the vertex too), so every label a vertex keeps
-/// spreads on and no other need. On david1, where the snap leaves half the body free, a ball
-/// grown from each free vertex until it met its anchors took 8 s per map of its GMDS stage.
+/// Most vertices a ball grown from a free vertex visits before the free vertex is left to
+/// the search from every fixed vertex at once ([`NearestFixed`]): enough for a free vertex
+/// among many fixed ones to meet its anchors, few enough that one deep in a wide free region
+/// stops early. Measured on david1's four dense maps (`diffsym run`, the anchors' debug
+/// line, seconds of the search, the same maps throughout): a whole ball from every free vertex
+/// took 8.3, 8.5, 12.6 and 0.2 s; the labels alone 3.6, 2.7, 0.9 and 4.3; balls of at most 16
+/// vertices, then the labels, 2.3, 1.8, 1.2 and 3.0; of 32 1.1, 0.7, 0.3 and 0.4; of 64 0.5,
+/// 0.6, 0.4 and 0.15; of 128 0.55, 0.75, 0.75 and 0.12; of 256 0.8, 1.4, 1.3 and 0.16; of
+/// 1024 2.5, 3.2, 4.0 and 0.3.
+pub const BALL_VERTICES: usize = 64;
+
+/// The nearest fixed vertices along the edges of every free vertex. A free vertex among many
+/// fixed ones meets them in a small ball of its own; the others (those whose ball would
+/// outgrow [`BALL_VERTICES`]) are found together by a Dijkstra over (vertex, fixed vertex)
+/// labels from every fixed vertex at once, each vertex keeping the first `k` fixed vertices
+/// that reach it. One of a vertex's `k` nearest is among the `k` nearest of the neighbour its
+/// shortest path leaves by (were it not, that neighbour's `k` nearer ones would be nearer the
+/// vertex too), so every label a vertex keeps spreads on and no other need. A label stops
+/// where it has come so far that it could be among the `k` nearest of none of those free
+/// vertices: its way on to each is longer than what the vertex's `k` nearest are known to be
+/// within (the radius, or less where a vertex whose ball found its `k` is near).
 struct NearestFixed {
-    /// Vertex v's labels, nearest first: `labels[v * k..v * k + count[v]]`.
+    /// Free vertex v's nearest fixed vertices with their distances, nearest first:
+    /// `labels[v * k..v * k + count[v]]`.
     labels: Vec<(u32, f64)>,
     count: Vec<u32>,
     k: usize,
@@ -264,43 +290,56 @@ struct NearestFixed {
 type Label = Reverse<(Ordered, u32, u32)>;
 
 impl NearestFixed {
-    /// The `k` nearest `fixed` vertices of every vertex of `surface` with vertex `positions`,
-    /// within `radius` along the edges.
+    /// The `k` nearest `fixed` vertices, within `radius` along the edges, of every free vertex
+    /// of `surface` (vertex `positions`), by balls of at most `ball_vertices` vertices and
+    /// the labels for the rest.
     fn search(
         surface: &Surface,
         positions: &[[f64; 3]],
         fixed: &[bool],
         k: usize,
         radius: f64,
+        ball_vertices: usize,
     ) -> Self {
         let n = fixed.len();
         let mut labels = vec![(0u32, 0.0f64); n * k];
         let mut count = vec![0u32; n];
-        let has = |labels: &[(u32, f64)], count: &[u32], v: u32, source: u32| {
-            let start = v as usize * k;
-            labels[start..start + count[v as usize] as usize]
-                .iter()
-                .any(|&(u, _)| u == source)
-        };
-        let mut heap: BinaryHeap<Label> = (0..n as u32)
-            .filter(|&v| fixed[v as usize])
-            .map(|v| Reverse((Ordered(0.0), v, v)))
-            .collect();
-        while let Some(Reverse((Ordered(d), v, source))) = heap.pop() {
-            let kept = count[v as usize] as usize;
-            if kept >= k || has(&labels, &count, v, source) {
-                continue;
-            }
-            labels[v as usize * k + kept] = (source, d);
-            count[v as usize] += 1;
-            for w in surface.neighbours(v) {
-                let next = d + chord(positions, v, w);
-                if next <= radius
-                    && (count[w as usize] as usize) < k
-                    && !has(&labels, &count, w, source)
-                {
-                    heap.push(Reverse((Ordered(next), w, source)));
+        let mut ball = Ball::new(n);
+        let mut far = vec![false; n];
+        for v in (0..n as u32).filter(|&v| !fixed[v as usize]) {
+            let own = &mut labels[v as usize * k..(v as usize + 1) * k];
+            let mut found = 0;
+            let whole = ball.grow(surface, positions, v, radius, ball_vertices, |u, d| {
+                if fixed[u as usize] {
+                    own[found] = (u, d);
+                    found += 1;
                 }
+                found >= k
+            });
+            if whole {
+                count[v as usize] = found as u32;
+            } else {
+                far[v as usize] = true;
+            }
+        }
+        if far.iter().any(|&f| f) {
+            // A far vertex's k nearest lie no farther than a vertex u's k nearest plus the way
+            // to u: the bound from the free vertices whose balls found k, capped at the radius.
+            let known: Vec<f64> = (0..n)
+                .map(|v| match (fixed[v] || far[v], count[v] as usize == k) {
+                    (false, true) => labels[v * k + k - 1].1,
+                    _ => f64::INFINITY,
+                })
+                .collect();
+            let reach: Vec<f64> = spread_least(surface, positions, known, radius)
+                .into_iter()
+                .zip(&far)
+                .map(|(bound, &far)| if far { bound.min(radius) } else { f64::NAN })
+                .collect();
+            let (spread, spread_count) = spread_labels(surface, positions, fixed, &reach, k);
+            for v in (0..n).filter(|&v| far[v]) {
+                labels[v * k..(v + 1) * k].copy_from_slice(&spread[v * k..(v + 1) * k]);
+                count[v] = spread_count[v];
             }
         }
         Self { labels, count, k }
@@ -311,6 +350,167 @@ impl NearestFixed {
         let start = v as usize * self.k;
         &self.labels[start..start + self.count[v as usize] as usize]
     }
+}
+
+/// The `k` nearest `fixed` vertices of every wanted vertex v, those within `reach[v]` (NaN
+/// for a vertex not wanted) along the edges, by the labels of [`NearestFixed`]: every
+/// vertex's labels (`k` slots each, nearest first) and how many it kept; a vertex not on the
+/// way to a wanted one within its reach may keep fewer.
+fn spread_labels(
+    surface: &Surface,
+    positions: &[[f64; 3]],
+    fixed: &[bool],
+    reach: &[f64],
+    k: usize,
+) -> (Vec<(u32, f64)>, Vec<u32>) {
+    let n = fixed.len();
+    let mut labels = vec![(0u32, 0.0f64); n * k];
+    let mut count = vec![0u32; n];
+    let has = |labels: &[(u32, f64)], count: &[u32], v: u32, source: u32| {
+        let start = v as usize * k;
+        labels[start..start + count[v as usize] as usize]
+            .iter()
+            .any(|&(u, _)| u == source)
+    };
+    // A label at w that has come `d` is of use only if d + (w to v) is within v's reach for
+    // some wanted v: d ≤ the largest reach[v] − (w to v), found by a search from every
+    // wanted vertex at once on the negated slack. The margin keeps a label at the reach, up
+    // to rounding.
+    let farthest = reach
+        .iter()
+        .copied()
+        .filter(|r| !r.is_nan())
+        .fold(0.0, f64::max);
+    let start: Vec<f64> = reach
+        .iter()
+        .map(|&r| if r.is_nan() { f64::INFINITY } else { -r })
+        .collect();
+    let slack: Vec<f64> = spread_least(surface, positions, start, 0.0)
+        .into_iter()
+        .map(|s| -s)
+        .collect();
+    let margin = 1e-9 * farthest;
+    let radius = farthest + margin;
+    let useful = |w: u32, d: f64| d <= slack[w as usize] + margin;
+    let mut heap: BinaryHeap<Label> = (0..n as u32)
+        .filter(|&v| fixed[v as usize] && useful(v, 0.0))
+        .map(|v| Reverse((Ordered(0.0), v, v)))
+        .collect();
+    while let Some(Reverse((Ordered(d), v, source))) = heap.pop() {
+        let kept = count[v as usize] as usize;
+        if kept >= k || has(&labels, &count, v, source) {
+            continue;
+        }
+        labels[v as usize * k + kept] = (source, d);
+        count[v as usize] += 1;
+        for w in surface.neighbours(v) {
+            let next = d + chord(positions, v, w);
+            if next <= radius
+                && useful(w, next)
+                && (count[w as usize] as usize) < k
+                && !has(&labels, &count, w, source)
+            {
+                heap.push(Reverse((Ordered(next), w, source)));
+            }
+        }
+    }
+    (labels, count)
+}
+
+/// A bounded Dijkstra over the edges from one vertex, reusing its arrays from one source to
+/// the next.
+struct Ball {
+    distance: Vec<f64>,
+    touched: Vec<u32>,
+    heap: BinaryHeap<(Reverse<Ordered>, u32)>,
+}
+
+impl Ball {
+    fn new(n: usize) -> Self {
+        Self {
+            distance: vec![f64::INFINITY; n],
+            touched: Vec::new(),
+            heap: BinaryHeap::new(),
+        }
+    }
+
+    /// Calls `visit(u, d)` once for every vertex u within `radius` of `source` along the
+    /// edges, nearest first, d its distance, until it returns true or `most` vertices were
+    /// visited; false in the last case (unless that was the last vertex within the radius or
+    /// `visit` returned true).
+    fn grow(
+        &mut self,
+        surface: &Surface,
+        positions: &[[f64; 3]],
+        source: u32,
+        radius: f64,
+        most: usize,
+        mut visit: impl FnMut(u32, f64) -> bool,
+    ) -> bool {
+        for &u in &self.touched {
+            self.distance[u as usize] = f64::INFINITY;
+        }
+        self.touched.clear();
+        self.heap.clear();
+        self.distance[source as usize] = 0.0;
+        self.touched.push(source);
+        self.heap.push((Reverse(Ordered(0.0)), source));
+        let mut visited = 0;
+        while let Some((Reverse(Ordered(d)), u)) = self.heap.pop() {
+            if d > self.distance[u as usize] {
+                continue;
+            }
+            if visited == most {
+                return false;
+            }
+            visited += 1;
+            if visit(u, d) {
+                return true;
+            }
+            for w in surface.neighbours(u) {
+                let next = d + chord(positions, u, w);
+                if next <= radius && next < self.distance[w as usize] {
+                    if self.distance[w as usize].is_infinite() {
+                        self.touched.push(w);
+                    }
+                    self.distance[w as usize] = next;
+                    self.heap.push((Reverse(Ordered(next)), w));
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The least of `start[u]` + (u to v along the edges) over every vertex u, for every vertex
+/// v, where that is at most `ceiling` (infinite elsewhere): a Dijkstra from every vertex with
+/// a finite start at once (the starts may be negative; the edges are not).
+fn spread_least(
+    surface: &Surface,
+    positions: &[[f64; 3]],
+    start: Vec<f64>,
+    ceiling: f64,
+) -> Vec<f64> {
+    let mut value = start;
+    let mut heap: BinaryHeap<Reverse<(Ordered, u32)>> = value
+        .iter()
+        .enumerate()
+        .filter(|(_, x)| x.is_finite())
+        .map(|(v, &x)| Reverse((Ordered(x), v as u32)))
+        .collect();
+    while let Some(Reverse((Ordered(x), u))) = heap.pop() {
+        if x > value[u as usize] {
+            continue;
+        }
+        for w in surface.neighbours(u) {
+            let next = x + chord(positions, u, w);
+            if next <= ceiling && next < value[w as usize] {
+                value[w as usize] = next;
+                heap.push(Reverse((Ordered(next), w)));
+            }
+        }
+    }
+    value
 }
 
 /// An f64 ordered by `total_cmp`, for the heap.
@@ -437,7 +637,7 @@ mod tests {
     }
 
     /// On a jittered grid (so that no two paths tie), the search from every fixed vertex at
-    /// once finds for every vertex the same nearest fixed vertices, at the same distances, as
+    /// once finds for every free vertex the same nearest fixed vertices, at the same distances, as
     /// a ball grown from the vertex itself; fewer than `k` where the radius holds fewer.
     #[test]
     fn every_vertexs_nearest_fixed_vertices_are_its_own_balls() {
@@ -460,32 +660,36 @@ mod tests {
             .map(|v| v % 7 == 0 || (v % side as usize) < 6 && v / (side as usize) < 6)
             .collect();
         let (k, radius) = (5, 3.5);
-        let nearest = NearestFixed::search(&surface, &positions, &fixed, k, radius);
-        let (mut full, mut short) = (0, 0);
-        for v in 0..n as u32 {
-            let want = nearest_by_own_ball(&surface, &positions, &fixed, v, k, radius);
-            let got = nearest.of(v);
-            assert_eq!(
-                got.len(),
-                want.len(),
-                "vertex {v}: {got:?} against {want:?}"
-            );
-            for (g, w) in got.iter().zip(&want) {
-                assert!(
-                    g.0 == w.0 && (g.1 - w.1).abs() < 1e-12,
+        // Labels for every free vertex, for some, and balls for all.
+        for ball_vertices in [0, 12, BALL_VERTICES] {
+            let nearest =
+                NearestFixed::search(&surface, &positions, &fixed, k, radius, ball_vertices);
+            let (mut full, mut short) = (0, 0);
+            for v in (0..n as u32).filter(|&v| !fixed[v as usize]) {
+                let want = nearest_by_own_ball(&surface, &positions, &fixed, v, k, radius);
+                let got = nearest.of(v);
+                assert_eq!(
+                    got.len(),
+                    want.len(),
                     "vertex {v}: {got:?} against {want:?}"
                 );
+                for (g, w) in got.iter().zip(&want) {
+                    assert!(
+                        g.0 == w.0 && (g.1 - w.1).abs() < 1e-12,
+                        "balls of {ball_vertices}, vertex {v}: {got:?} against {want:?}"
+                    );
+                }
+                if got.len() == k {
+                    full += 1;
+                } else {
+                    short += 1;
+                }
             }
-            if got.len() == k {
-                full += 1;
-            } else {
-                short += 1;
-            }
+            assert!(
+                full > 100 && short > 10,
+                "{full} vertices with k anchors, {short} fewer"
+            );
         }
-        assert!(
-            full > 100 && short > 10,
-            "{full} vertices with k anchors, {short} fewer"
-        );
     }
 
     /// Without anchors nothing moves, and fixed vertices never do.
