@@ -601,8 +601,8 @@ mod tests {
         assert_eq!(images, truth, "every free vertex back on the mirror");
     }
 
-    /// The `k` nearest fixed vertices of one vertex by a Dijkstra from it alone, nearest
-    /// first, within `radius`: what [`NearestFixed`] must find for every vertex at once.
+    /// The `k` nearest fixed vertices of one vertex by a whole ball from it alone, nearest
+    /// first, within `radius`: what [`NearestFixed`] must find for every free vertex.
     fn nearest_by_own_ball(
         surface: &Surface,
         positions: &[[f64; 3]],
@@ -611,28 +611,15 @@ mod tests {
         k: usize,
         radius: f64,
     ) -> Vec<(u32, f64)> {
-        let mut distance = vec![f64::INFINITY; fixed.len()];
-        let mut heap = BinaryHeap::from([Reverse((Ordered(0.0), v))]);
-        distance[v as usize] = 0.0;
         let mut found = Vec::new();
-        while let Some(Reverse((Ordered(d), u))) = heap.pop() {
-            if d > distance[u as usize] {
-                continue;
-            }
-            if fixed[u as usize] {
-                found.push((u, d));
-                if found.len() == k {
-                    break;
+        let whole =
+            Ball::new(fixed.len()).grow(surface, positions, v, radius, usize::MAX, |u, d| {
+                if fixed[u as usize] {
+                    found.push((u, d));
                 }
-            }
-            for w in surface.neighbours(u) {
-                let next = d + chord(positions, u, w);
-                if next <= radius && next < distance[w as usize] {
-                    distance[w as usize] = next;
-                    heap.push(Reverse((Ordered(next), w)));
-                }
-            }
-        }
+                found.len() == k
+            });
+        assert!(whole);
         found
     }
 
