@@ -256,7 +256,8 @@ fn surface_area(surface: &Surface, positions: &[[f64; 3]]) -> f64 {
 }
 
 /// Most vertices a ball grown from a free vertex visits before the free vertex is left to
-/// the search from every fixed vertex at once ([`NearestFixed`]): enough for a free vertex
+/// the search from every fixed vertex at once (a Dijkstra over labels, each vertex keeping
+/// the first [`NEAREST_ANCHORS`] fixed vertices that reach it): enough for a free vertex
 /// among many fixed ones to meet its anchors, few enough that one deep in a wide free region
 /// stops early. Measured on david1's four dense maps (`diffsym run`, the anchors' debug
 /// line, seconds of the search, the same maps throughout): a whole ball from every free vertex
