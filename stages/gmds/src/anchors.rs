@@ -391,7 +391,6 @@ fn spread_labels(
         .map(|s| -s)
         .collect();
     let margin = 1e-9 * farthest;
-    let radius = farthest + margin;
     let useful = |w: u32, d: f64| d <= slack[w as usize] + margin;
     let mut heap: BinaryHeap<Label> = (0..n as u32)
         .filter(|&v| fixed[v as usize] && useful(v, 0.0))
@@ -406,8 +405,8 @@ fn spread_labels(
         count[v as usize] += 1;
         for w in surface.neighbours(v) {
             let next = d + chord(positions, v, w);
-            if next <= radius
-                && useful(w, next)
+            // Within the slack is within the farthest reach: no other bound is needed.
+            if useful(w, next)
                 && (count[w as usize] as usize) < k
                 && !has(&labels, &count, w, source)
             {
@@ -423,6 +422,8 @@ fn spread_labels(
 struct Ball {
     distance: Vec<f64>,
     touched: Vec<u32>,
+    /// Ties go to the larger vertex, as in the ball of the build before the labels, so the
+    /// anchors (and the maps) stay the same where two paths tie.
     heap: BinaryHeap<(Reverse<Ordered>, u32)>,
 }
 
